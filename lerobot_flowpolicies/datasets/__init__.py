@@ -1,0 +1,1 @@
+"""Push-T data: the Diffusion Policy zarr as a LeRobotDataset, and recorded states placed in gym-pusht."""

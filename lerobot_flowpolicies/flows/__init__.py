@@ -1,0 +1,26 @@
+"""Flow-matching math shared by the policies and the toy study, free of LeRobot.
+
+Convention, everywhere in this package: time runs from noise (t = 0) to data (t = 1).
+Tensors are batched along dim 0 and may have any trailing shape: `(N, 2)` points or `(B, T, A)` chunks.
+"""
+
+from lerobot_flowpolicies.flows.couplings import COUPLINGS, couple, ot_pairing
+from lerobot_flowpolicies.flows.meanflow import meanflow_loss, meanflow_target
+from lerobot_flowpolicies.flows.paths import broadcast_time, linear_path
+from lerobot_flowpolicies.flows.samplers import euler, meanflow_sample
+from lerobot_flowpolicies.flows.time_sampling import TIME_DISTRIBUTIONS, sample_meanflow_times, sample_time
+
+__all__ = [
+    "COUPLINGS",
+    "TIME_DISTRIBUTIONS",
+    "broadcast_time",
+    "couple",
+    "euler",
+    "linear_path",
+    "meanflow_loss",
+    "meanflow_sample",
+    "meanflow_target",
+    "ot_pairing",
+    "sample_meanflow_times",
+    "sample_time",
+]

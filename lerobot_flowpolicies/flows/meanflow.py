@@ -1,0 +1,51 @@
+"""The MeanFlow training target (Geng et al. 2025), in this package's time convention.
+
+The paper puts data at time 0 and noise at 1 and writes u(z_t, r, t) with r < t. Here noise is at 0
+and data at 1, and the network u(z, t, t_end) is the average velocity from the point z at time t
+to time t_end >= t:  z_{t_end} = z_t + (t_end - t) u(z_t, t, t_end). Substituting paper time
+1 - (ours) turns u into -u and d/dt into -d/dt, and the MeanFlow identity becomes
+
+    u(z_t, t, t_end) = v(z_t, t) + (t_end - t) d/dt u(z_t, t, t_end),
+
+the total derivative taken along the path, i.e. the jvp with tangent (v, 1, 0) on (z, t, t_end)
+(the paper's tangent (v, 0, 1) on (z, r, t)).
+"""
+
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+from lerobot_flowpolicies.flows.paths import broadcast_time
+
+
+def meanflow_target(
+    average_velocity: Callable[[Tensor, Tensor, Tensor], Tensor],
+    z: Tensor,
+    t: Tensor,
+    t_end: Tensor,
+    v: Tensor,
+) -> tuple[Tensor, Tensor]:
+    """The prediction u(z, t, t_end) (with its graph) and the stop-gradient target.
+
+    Args:
+        average_velocity: the network, (z (B, ...), t (B,), t_end (B,)) -> (B, ...).
+        z: (B, ...) points on the path at time t. t, t_end: (B,). v: (B, ...) the path velocity.
+    Returns:
+        u: (B, ...), differentiable w.r.t. the network's parameters; u_target: (B, ...), detached.
+    """
+    u, du_dt = torch.func.jvp(average_velocity, (z, t, t_end), (v, torch.ones_like(t), torch.zeros_like(t_end)))
+    u_target = v + broadcast_time(t_end - t, v) * du_dt
+    return u, u_target.detach()
+
+
+def meanflow_loss(u: Tensor, u_target: Tensor, adaptive_weight_power: float = 0.0, eps: float = 1e-3) -> Tensor:
+    """Squared error per sample (mean over its elements), optionally with MeanFlow's adaptive weight.
+
+    With power p > 0 each sample's error e is weighted by stopgrad(1 / (e + eps)^p) (paper, Sec. 4.3);
+    p = 0 is plain mean squared error.
+    """
+    err = (u - u_target).pow(2).flatten(1).mean(dim=1)
+    if adaptive_weight_power > 0:
+        err = err / (err.detach() + eps).pow(adaptive_weight_power)
+    return err.mean()

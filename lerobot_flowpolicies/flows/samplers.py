@@ -1,0 +1,46 @@
+"""ODE samplers from noise (t = 0) to data (t = 1). Each makes exactly `num_steps` network calls."""
+
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+VelocityFn = Callable[[Tensor, Tensor], Tensor]
+"""(x_t: (B, ...), t: (B,)) -> velocity (B, ...)."""
+AverageVelocityFn = Callable[[Tensor, Tensor, Tensor], Tensor]
+"""(z_t: (B, ...), t: (B,), t_end: (B,)) -> average velocity over [t, t_end], (B, ...)."""
+
+
+def _time_grid(num_steps: int, like: Tensor) -> Tensor:
+    if num_steps < 1:
+        raise ValueError(f"num_steps must be >= 1, got {num_steps}")
+    return torch.linspace(0.0, 1.0, num_steps + 1, device=like.device, dtype=like.dtype)
+
+
+def euler(velocity: VelocityFn, x0: Tensor, num_steps: int, return_trajectory: bool = False) -> Tensor:
+    """Euler integration of dx/dt = velocity(x, t) from t = 0 to 1 in `num_steps` equal steps.
+
+    Returns x1 (B, ...), or the whole trajectory (num_steps + 1, B, ...) if `return_trajectory`.
+    """
+    grid = _time_grid(num_steps, x0)
+    x, path = x0, [x0]
+    for t, t_next in zip(grid[:-1], grid[1:], strict=True):
+        x = x + (t_next - t) * velocity(x, t.expand(x.shape[0]))
+        path.append(x)
+    return torch.stack(path) if return_trajectory else x
+
+
+def meanflow_sample(
+    average_velocity: AverageVelocityFn, x0: Tensor, num_steps: int = 1, return_trajectory: bool = False
+) -> Tensor:
+    """MeanFlow sampling: z_{t_end} = z_t + (t_end - t) u(z_t, t, t_end) over `num_steps` equal intervals.
+
+    One step is the paper's Algorithm 2 (`x = e - u(e, 0, 1)` there, with time reversed).
+    """
+    grid = _time_grid(num_steps, x0)
+    x, path = x0, [x0]
+    for t, t_next in zip(grid[:-1], grid[1:], strict=True):
+        n = x.shape[0]
+        x = x + (t_next - t) * average_velocity(x, t.expand(n), t_next.expand(n))
+        path.append(x)
+    return torch.stack(path) if return_trajectory else x
