@@ -39,13 +39,20 @@ def meanflow_target(
     return u, u_target.detach()
 
 
-def meanflow_loss(u: Tensor, u_target: Tensor, adaptive_weight_power: float = 0.0, eps: float = 1e-3) -> Tensor:
+def meanflow_loss(
+    u: Tensor, u_target: Tensor, adaptive_weight_power: float = 0.0, eps: float = 1e-3, mask: Tensor | None = None
+) -> Tensor:
     """Squared error per sample (mean over its elements), optionally with MeanFlow's adaptive weight.
 
     With power p > 0 each sample's error e is weighted by stopgrad(1 / (e + eps)^p) (paper, Sec. 4.3);
-    p = 0 is plain mean squared error.
+    p = 0 is plain mean squared error. `mask` (broadcastable to u, 1 = keep) leaves out padded elements.
     """
-    err = (u - u_target).pow(2).flatten(1).mean(dim=1)
+    sq = (u - u_target).pow(2)
+    if mask is None:
+        err = sq.flatten(1).mean(dim=1)
+    else:
+        mask = mask.expand_as(sq)
+        err = (sq * mask).flatten(1).sum(dim=1) / mask.flatten(1).sum(dim=1).clamp_min(1)
     if adaptive_weight_power > 0:
         err = err / (err.detach() + eps).pow(adaptive_weight_power)
     return err.mean()

@@ -1,0 +1,1 @@
+"""What the three policies share on top of LeRobot's diffusion policy: config, model and policy bases."""

@@ -1,0 +1,39 @@
+"""The configuration our three policies share: LeRobot's `DiffusionConfig`, with Push-T defaults."""
+
+from dataclasses import dataclass
+
+from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
+
+
+@dataclass
+class UnetPolicyConfig(DiffusionConfig):
+    """LeRobot's diffusion configuration, reused so that the observation encoder (ResNet18 + spatial
+    softmax), the conditional 1D UNet, the observation/action windows, normalization, the optimizer and the
+    LR schedule are LeRobot's own and read the same fields. Only the generative head differs; its
+    noise-scheduler fields (`noise_scheduler_type`, `beta_*`, `prediction_type`, `clip_sample*`) are
+    unused by our policies.
+
+    Defaults differ from LeRobot's diffusion where Push-T (Chi et al. 2023) differs: horizon 16, 8 action
+    steps, a ResNet18 trained from scratch with group norm (nothing is downloaded), 84x84 random crops.
+
+    Args:
+        time_embedding_scale: continuous time t in [0, 1] enters the UNet's sinusoidal timestep embedding
+            as `t * time_embedding_scale`; 100 spans the range the UNet sees for DDPM's 100 integer steps.
+    """
+
+    horizon: int = 16
+    n_action_steps: int = 8
+    pretrained_backbone_weights: str | None = None
+    use_group_norm: bool = True
+    crop_shape: tuple[int, int] | None = (84, 84)
+    time_embedding_scale: float = 100.0
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.n_action_steps > self.horizon - self.n_obs_steps + 1:
+            raise ValueError(
+                f"n_action_steps ({self.n_action_steps}) must be <= horizon - n_obs_steps + 1 "
+                f"({self.horizon - self.n_obs_steps + 1})"
+            )
+        if self.num_inference_steps is not None and self.num_inference_steps < 1:
+            raise ValueError(f"num_inference_steps must be >= 1, got {self.num_inference_steps}")

@@ -1,0 +1,111 @@
+"""LeRobot's diffusion policy with the generative head left open.
+
+`UnetChunkModel` subclasses LeRobot's `DiffusionModel`: it keeps its observation encoder
+(`_prepare_global_conditioning`), its `DiffusionConditionalUnet1d` and `generate_actions` (which cuts
+the `n_action_steps` chunk), and a subclass replaces `compute_loss` and `conditional_sample`.
+`UnetChunkPolicy` subclasses LeRobot's `DiffusionPolicy`, so observation queues, action chunking and
+`select_action` are LeRobot's own; the model stays under the attribute `diffusion` because those
+methods call it there.
+"""
+
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.policies.diffusion.modeling_diffusion import DiffusionModel, DiffusionPolicy
+from lerobot.policies.pretrained import PreTrainedPolicy
+from torch import Tensor
+
+from lerobot_flowpolicies.common.configuration_unet_policy import UnetPolicyConfig
+
+
+class UnetChunkModel(DiffusionModel):
+    """Observation encoder + UNet from LeRobot; counts UNet calls per generated chunk in `last_nfe`."""
+
+    def __init__(self, config: UnetPolicyConfig):
+        super().__init__(config)
+        self.last_nfe = 0
+        self.unet.register_forward_hook(self._count_unet_call)
+
+    def _count_unet_call(self, module, args, output) -> None:
+        self.last_nfe += 1
+
+    def generate_actions(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        self.last_nfe = 0
+        return super().generate_actions(batch, noise=noise)
+
+    def unet_time(self, t: Tensor) -> Tensor:
+        """(B,) continuous time in [0, 1] -> the UNet's timestep input."""
+        return t * self.config.time_embedding_scale
+
+    def prior_noise(
+        self, batch_size: int, generator: torch.Generator | None = None, noise: Tensor | None = None
+    ) -> Tensor:
+        """`noise` if given, else a (B, horizon, action_dim) standard normal draw."""
+        if noise is not None:
+            return noise
+        param = next(self.parameters())
+        shape = (batch_size, self.config.horizon, self.config.action_feature.shape[0])
+        return torch.randn(shape, dtype=param.dtype, device=param.device, generator=generator)
+
+    def reduce_loss(self, squared_error: Tensor, batch: dict[str, Tensor]) -> Tensor:
+        """Mean of a (B, horizon, action_dim) error, masking copy-padded actions if the config asks to."""
+        if not self.config.do_mask_loss_for_padding:
+            return squared_error.mean()
+        mask = (~batch["action_is_pad"]).unsqueeze(-1).expand_as(squared_error)
+        return squared_error[mask].mean()
+
+    def mse(self, prediction: Tensor, target: Tensor, batch: dict[str, Tensor]) -> Tensor:
+        return self.reduce_loss(F.mse_loss(prediction, target, reduction="none"), batch)
+
+    def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
+        raise NotImplementedError
+
+    def conditional_sample(
+        self,
+        batch_size: int,
+        global_cond: Tensor | None = None,
+        generator: torch.Generator | None = None,
+        noise: Tensor | None = None,
+    ) -> Tensor:
+        """(B, horizon, action_dim) normalized actions for the (B, global_cond_dim) condition."""
+        raise NotImplementedError
+
+
+class UnetChunkPolicy(DiffusionPolicy):
+    """A LeRobot `DiffusionPolicy` whose model is `model_class`. Subclasses set `config_class`, `name`,
+    `model_class`."""
+
+    model_class: type[UnetChunkModel]
+
+    def __init__(self, config: UnetPolicyConfig, **kwargs):
+        PreTrainedPolicy.__init__(self, config)
+        config.validate_features()
+        self._queues = None
+        self.diffusion = self.model_class(config)
+        self.reset()
+
+    @property
+    def nfe_per_chunk(self) -> int:
+        """UNet calls made for the last action chunk."""
+        return self.diffusion.last_nfe
+
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config: PreTrainedConfig | None = None, **kwargs):
+        """LeRobot's loader, checking that a local checkpoint is complete and of this policy type, and
+        loading its weights strictly (LeRobot's default ignores missing and unexpected keys)."""
+        path = Path(pretrained_name_or_path)
+        if path.is_dir():
+            missing = [name for name in ("config.json", "model.safetensors") if not (path / name).is_file()]
+            if missing:
+                raise FileNotFoundError(f"{path} is not a complete {cls.name} checkpoint: missing {', '.join(missing)}")
+        if config is None:
+            config = PreTrainedConfig.from_pretrained(pretrained_name_or_path, **kwargs)
+        if not isinstance(config, cls.config_class):
+            raise TypeError(
+                f"{pretrained_name_or_path} holds a '{config.type}' policy, not a '{cls.name}' policy"
+            )
+        kwargs.setdefault("strict", True)
+        return super().from_pretrained(pretrained_name_or_path, config=config, **kwargs)
+

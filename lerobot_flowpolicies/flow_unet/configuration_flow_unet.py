@@ -1,0 +1,63 @@
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from lerobot.configs.policies import PreTrainedConfig
+
+from lerobot_flowpolicies.common.configuration_unet_policy import UnetPolicyConfig
+from lerobot_flowpolicies.flows import COUPLINGS, TIME_DISTRIBUTIONS
+
+# The teacher's fields that must equal the student's for its actions to be valid training targets.
+REFLOW_MATCHING_FIELDS = ("horizon", "n_obs_steps", "input_features", "output_features", "normalization_mapping")
+
+
+@PreTrainedConfig.register_subclass("flow_unet")
+@dataclass
+class FlowUnetConfig(UnetPolicyConfig):
+    """Flow matching (Lipman et al. 2023; Liu et al. 2023) with LeRobot's diffusion UNet.
+
+    Args:
+        num_inference_steps: Euler steps K per action chunk (= NFE); change it at eval time with
+            `--policy.num_inference_steps=1`.
+        time_distribution: how training times t are drawn, one of `flows.TIME_DISTRIBUTIONS`.
+        coupling: `independent` pairs each action chunk with fresh noise. `minibatch_ot` re-orders the
+            batch's noise by POT's exact plan between noise and action chunks. Each chunk keeps its own
+            observation, so the plan is computed across observations: the noise a chunk gets then depends
+            on the other chunks of the batch, and the learned flow is no longer exactly a transport of
+            N(0, I) to p(action | observation); it straightens paths at the price of that bias.
+        reflow_teacher_path: a trained `flow_unet` checkpoint (a `pretrained_model` folder). If set, every
+            training chunk is replaced by the teacher's ODE solution from the training noise for the same
+            observation (`reflow_teacher_steps` Euler steps), and the student learns that straight path
+            (Liu et al. 2023, reflow). The teacher is frozen, in eval mode, and never part of the
+            student's parameters or checkpoint.
+    """
+
+    num_inference_steps: int | None = 10
+    time_distribution: str = "uniform"
+    coupling: str = "independent"
+    reflow_teacher_path: str | None = None
+    reflow_teacher_steps: int = 10
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.num_inference_steps is None:
+            raise ValueError("num_inference_steps must be set (Euler steps per action chunk)")
+        if self.coupling not in COUPLINGS:
+            raise ValueError(f"Unknown coupling {self.coupling!r}; choose one of {COUPLINGS}")
+        if self.time_distribution not in TIME_DISTRIBUTIONS:
+            raise ValueError(f"Unknown time_distribution {self.time_distribution!r}; choose one of {TIME_DISTRIBUTIONS}")
+        if self.reflow_teacher_path is not None:
+            self._check_reflow_teacher()
+
+    def _check_reflow_teacher(self) -> None:
+        if self.reflow_teacher_steps < 1:
+            raise ValueError(f"reflow_teacher_steps must be >= 1, got {self.reflow_teacher_steps}")
+        config_file = Path(self.reflow_teacher_path) / "config.json"
+        if not config_file.is_file():
+            raise ValueError(f"reflow_teacher_path={self.reflow_teacher_path!r} has no config.json: not a checkpoint")
+        teacher = json.loads(config_file.read_text())
+        if teacher.get("type") != "flow_unet":
+            raise ValueError(f"The reflow teacher must be a flow_unet checkpoint, got type {teacher.get('type')!r}")
+        for name in ("horizon", "n_obs_steps"):
+            if teacher.get(name) != getattr(self, name):
+                raise ValueError(f"Reflow teacher has {name}={teacher.get(name)}, the student {getattr(self, name)}")

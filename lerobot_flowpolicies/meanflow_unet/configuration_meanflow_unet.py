@@ -1,0 +1,40 @@
+from dataclasses import dataclass
+
+from lerobot.configs.policies import PreTrainedConfig
+
+from lerobot_flowpolicies.common.configuration_unet_policy import UnetPolicyConfig
+from lerobot_flowpolicies.flows import TIME_DISTRIBUTIONS
+
+
+@PreTrainedConfig.register_subclass("meanflow_unet")
+@dataclass
+class MeanflowUnetConfig(UnetPolicyConfig):
+    """MeanFlow (Geng et al. 2025) with LeRobot's diffusion UNet: one-step action chunks.
+
+    Args:
+        num_inference_steps: sampling steps (NFE); 1 is the paper's one-step sampler.
+        time_distribution, logit_normal_mean, logit_normal_std: how t and t_end are drawn. The paper's
+            best one-step setting is logit-normal(-0.4, 1) with data at time 0; with this package's data at
+            time 1 that is logit-normal(+0.4, 1).
+        equal_time_fraction: fraction of samples with t_end = t (plain flow matching); the paper's best
+            one-step setting uses 0.75 (25% of samples with r != t).
+        adaptive_weight_power: p of the paper's adaptive loss weight 1 / (error + 1e-3)^p; 0 is plain MSE.
+    """
+
+    num_inference_steps: int | None = 1
+    time_distribution: str = "logit_normal"
+    logit_normal_mean: float = 0.4
+    logit_normal_std: float = 1.0
+    equal_time_fraction: float = 0.75
+    adaptive_weight_power: float = 0.0
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.num_inference_steps is None:
+            raise ValueError("num_inference_steps must be set (MeanFlow steps per action chunk)")
+        if self.time_distribution not in TIME_DISTRIBUTIONS:
+            raise ValueError(f"Unknown time_distribution {self.time_distribution!r}; choose one of {TIME_DISTRIBUTIONS}")
+        if not 0.0 <= self.equal_time_fraction <= 1.0:
+            raise ValueError(f"equal_time_fraction must be in [0, 1], got {self.equal_time_fraction}")
+        if self.adaptive_weight_power < 0:
+            raise ValueError(f"adaptive_weight_power must be >= 0, got {self.adaptive_weight_power}")
