@@ -14,19 +14,22 @@ class MeanflowUnetConfig(UnetPolicyConfig):
     Args:
         num_inference_steps: sampling steps (NFE); 1 is the paper's one-step sampler.
         time_distribution, logit_normal_mean, logit_normal_std: how t and t_end are drawn. The paper's
-            best one-step setting is logit-normal(-0.4, 1) with data at time 0; with this package's data at
-            time 1 that is logit-normal(+0.4, 1).
+            best ImageNet setting is logit-normal(-0.4, 1) with data at time 0, i.e. `logit_normal` with
+            mean +0.4 here (data at time 1). Uniform is the default: on the fork test (tests/) it put 94%
+            of one-step samples on a branch after 600 steps, logit-normal 19% (49% after 1500).
         equal_time_fraction: fraction of samples with t_end = t (plain flow matching); the paper's best
             one-step setting uses 0.75 (25% of samples with r != t).
-        adaptive_weight_power: p of the paper's adaptive loss weight 1 / (error + 1e-3)^p; 0 is plain MSE.
+        adaptive_weight_power: p of the paper's adaptive loss weight stopgrad(1 / (error + 1e-3)^p) on the
+            squared error; 0 is plain MSE. The paper's default p = 1 is ours: with p = 0 only 10% of
+            one-step samples reached a branch of the fork at the same budget.
     """
 
     num_inference_steps: int | None = 1
-    time_distribution: str = "logit_normal"
+    time_distribution: str = "uniform"
     logit_normal_mean: float = 0.4
     logit_normal_std: float = 1.0
     equal_time_fraction: float = 0.75
-    adaptive_weight_power: float = 0.0
+    adaptive_weight_power: float = 1.0
 
     def __post_init__(self):
         super().__post_init__()

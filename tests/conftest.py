@@ -1,0 +1,30 @@
+import os
+from pathlib import Path
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+import pytest
+import torch
+
+torch.set_num_threads(2)
+
+REPO = Path(__file__).resolve().parents[1]
+PUSHT_ZARR = Path(os.environ.get("PUSHT_ZARR", REPO.parent / "shared/data/pusht/pusht_cchi_v7_replay.zarr"))
+TINY_REPO_ID = "flowpolicies/pusht_tiny"
+
+
+@pytest.fixture(scope="session")
+def pusht_zarr() -> Path:
+    if not PUSHT_ZARR.exists():
+        pytest.skip(f"Push-T zarr not found at {PUSHT_ZARR} (set PUSHT_ZARR)")
+    return PUSHT_ZARR
+
+
+@pytest.fixture(scope="session")
+def tiny_pusht(tmp_path_factory, pusht_zarr):
+    """The first 3 recorded episodes as a keypoint-only LeRobotDataset."""
+    from lerobot_flowpolicies.datasets.pusht_zarr import convert
+
+    root = tmp_path_factory.mktemp("datasets") / "pusht_tiny"
+    return convert(pusht_zarr, TINY_REPO_ID, root, with_images=False, max_episodes=3)

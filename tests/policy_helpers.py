@@ -1,0 +1,78 @@
+"""Tiny policies and a forked conditional dataset for fast CPU tests (normalized space, no processors)."""
+
+import torch
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import FeatureType, PolicyFeature
+
+import lerobot_flowpolicies  # noqa: F401  (registers the policy types)
+from lerobot.policies.factory import get_policy_class
+
+HORIZON, N_OBS = 8, 2
+FEATURES = {
+    "observation.state": PolicyFeature(FeatureType.STATE, (2,)),
+    "observation.environment_state": PolicyFeature(FeatureType.ENV, (4,)),
+}
+ACTIONS = {"action": PolicyFeature(FeatureType.ACTION, (2,))}
+
+
+def tiny_config(policy_type: str, **overrides) -> PreTrainedConfig:
+    kwargs = dict(
+        device="cpu",
+        horizon=HORIZON,
+        n_obs_steps=N_OBS,
+        n_action_steps=4,
+        down_dims=(32, 64),
+        diffusion_step_embed_dim=32,
+        input_features=dict(FEATURES),
+        output_features=dict(ACTIONS),
+    )
+    kwargs.update(overrides)
+    return PreTrainedConfig.get_choice_class(policy_type)(**kwargs)
+
+
+def tiny_policy(policy_type: str, seed: int = 0, **overrides):
+    torch.manual_seed(seed)
+    return get_policy_class(policy_type)(tiny_config(policy_type, **overrides))
+
+
+def fork_batch(batch_size: int, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+    """One observation, two futures: the chunk ramps up (+) or down (-) with probability 1/2 each."""
+    obs = {
+        "observation.state": torch.zeros(batch_size, N_OBS, 2),
+        "observation.environment_state": torch.full((batch_size, N_OBS, 4), 0.5),
+    }
+    sign = torch.randint(0, 2, (batch_size,), generator=generator).float() * 2 - 1
+    ramp = torch.linspace(0.2, 0.9, HORIZON)
+    action = sign[:, None, None] * torch.stack([ramp, ramp], dim=-1)
+    return {**obs, "action": action, "action_is_pad": torch.zeros(batch_size, HORIZON, dtype=torch.bool)}
+
+
+def branch_chunk() -> torch.Tensor:
+    ramp = torch.linspace(0.2, 0.9, HORIZON)
+    return torch.stack([ramp, ramp], dim=-1)  # the + branch, (HORIZON, 2); the - branch is its negation
+
+
+def train(policy, steps: int, lr: float = 2e-3, batch_size: int = 64, seed: int = 0) -> list[float]:
+    g = torch.Generator().manual_seed(seed)
+    opt = torch.optim.Adam(policy.parameters(), lr=lr)
+    policy.train()
+    losses = []
+    for _ in range(steps):
+        loss, _ = policy.forward(fork_batch(batch_size, g))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    policy.eval()
+    return losses
+
+
+def sample_chunks(policy, n: int, seed: int = 1) -> torch.Tensor:
+    """(n, HORIZON, 2) full generated chunks for the fork observation; counts NFE like `generate_actions`."""
+    batch = fork_batch(n)
+    g = torch.Generator().manual_seed(seed)
+    noise = torch.randn(n, HORIZON, 2, generator=g)
+    with torch.no_grad():
+        global_cond = policy.diffusion._prepare_global_conditioning(batch)
+        policy.diffusion.last_nfe = 0
+        return policy.diffusion.conditional_sample(n, global_cond=global_cond, noise=noise)

@@ -1,0 +1,137 @@
+import math
+
+import ot
+import pytest
+import torch
+
+from lerobot_flowpolicies.flows import (
+    couple,
+    euler,
+    linear_path,
+    meanflow_loss,
+    meanflow_sample,
+    meanflow_target,
+    ot_pairing,
+    sample_meanflow_times,
+    sample_time,
+)
+
+
+def test_linear_path_endpoints_and_velocity():
+    x0, x1 = torch.randn(5, 3, 2), torch.randn(5, 3, 2)
+    x_at_0, v = linear_path(x0, x1, torch.zeros(5))
+    x_at_1, _ = linear_path(x0, x1, torch.ones(5))
+    torch.testing.assert_close(x_at_0, x0)
+    torch.testing.assert_close(x_at_1, x1)
+    torch.testing.assert_close(v, x1 - x0)
+    x_half, _ = linear_path(x0, x1, torch.full((5,), 0.5))
+    torch.testing.assert_close(x_half, (x0 + x1) / 2)
+
+
+def test_euler_one_step_is_x0_plus_v():
+    x0 = torch.randn(7, 2)
+    velocity = lambda x, t: torch.sin(x) + t[:, None]  # noqa: E731
+    torch.testing.assert_close(euler(velocity, x0, 1), x0 + velocity(x0, torch.zeros(7)))
+
+
+def test_euler_counts_calls_and_integrates_exactly_for_constant_velocity():
+    calls = []
+
+    def velocity(x, t):
+        calls.append(float(t[0]))
+        return torch.ones_like(x) * 2.0
+
+    x0 = torch.zeros(3, 2)
+    traj = euler(velocity, x0, 4, return_trajectory=True)
+    assert calls == [0.0, 0.25, 0.5, 0.75]
+    assert traj.shape == (5, 3, 2)
+    torch.testing.assert_close(traj[-1], torch.full((3, 2), 2.0))
+
+
+def test_euler_converges_on_a_linear_ode():
+    # dx/dt = x  ->  x(1) = e * x(0); Euler's error shrinks like 1/K.
+    x0 = torch.ones(1, 1, dtype=torch.float64)
+    err = [abs(float(euler(lambda x, t: x, x0, k)) - math.e) for k in (10, 100, 1000)]
+    assert err[0] > err[1] > err[2] and err[2] < 2e-3
+
+
+def test_samplers_reject_zero_steps():
+    with pytest.raises(ValueError, match="num_steps"):
+        euler(lambda x, t: x, torch.zeros(1, 2), 0)
+
+
+def test_meanflow_one_step_sample():
+    x0 = torch.randn(4, 2)
+    u = lambda z, t, e: z * 0 + (e - t)[:, None] * 3.0  # noqa: E731
+    torch.testing.assert_close(meanflow_sample(u, x0, 1), x0 + 3.0)
+
+
+def test_ot_pairing_is_a_permutation_that_lowers_cost():
+    g = torch.Generator().manual_seed(0)
+    x0, x1 = torch.randn(64, 2, generator=g), torch.randn(64, 2, generator=g) + 3
+    j = ot_pairing(x0, x1)
+    assert sorted(j.tolist()) == list(range(64))
+    ot_cost = (x0 - x1[j]).pow(2).sum(1).mean()
+    random_cost = (x0 - x1).pow(2).sum(1).mean()
+    assert ot_cost < random_cost
+    # equals POT's exact optimal cost
+    exact = ot.emd2(torch.full((64,), 1 / 64, dtype=torch.float64), torch.full((64,), 1 / 64, dtype=torch.float64),
+                    ot.dist(x0.double(), x1.double()))
+    assert float(ot_cost) == pytest.approx(float(exact), rel=1e-5)
+
+
+def test_couple_reorders_noise_only():
+    x0, x1 = torch.randn(16, 4, 2), torch.randn(16, 4, 2)
+    assert couple(x0, x1, "independent") is x0
+    coupled = couple(x0, x1, "minibatch_ot")
+    assert sorted(map(tuple, coupled.flatten(1).tolist())) == sorted(map(tuple, x0.flatten(1).tolist()))
+    with pytest.raises(ValueError, match="Unknown coupling"):
+        couple(x0, x1, "sinkhorn")
+
+
+def test_time_samplers():
+    t = sample_time(10_000, "uniform")
+    assert 0 <= float(t.min()) and float(t.max()) <= 1 and abs(float(t.mean()) - 0.5) < 0.02
+    t = sample_time(10_000, "logit_normal", logit_normal_mean=1.0)
+    assert float(t.median()) == pytest.approx(1 / (1 + math.exp(-1.0)), abs=0.02)
+    t, t_end = sample_meanflow_times(10_000, equal_fraction=0.75)
+    assert bool((t <= t_end).all())
+    assert float((t == t_end).float().mean()) == pytest.approx(0.75, abs=0.02)
+    with pytest.raises(ValueError, match="Unknown time distribution"):
+        sample_time(3, "beta")
+
+
+def _toy_average_velocity():
+    net = torch.nn.Sequential(torch.nn.Linear(4, 32), torch.nn.Tanh(), torch.nn.Linear(32, 2)).double()
+    return lambda z, t, e: net(torch.cat([z, t[:, None], e[:, None]], dim=1)), net
+
+
+def test_meanflow_jvp_matches_finite_differences():
+    u_fn, _ = _toy_average_velocity()
+    g = torch.Generator().manual_seed(0)
+    z, v = torch.randn(8, 2, generator=g, dtype=torch.float64), torch.randn(8, 2, generator=g, dtype=torch.float64)
+    t, t_end = torch.rand(8, generator=g, dtype=torch.float64) * 0.5, torch.full((8,), 0.9, dtype=torch.float64)
+    u, u_target = meanflow_target(u_fn, z, t, t_end, v)
+    h = 1e-6  # d/dt u(z + h v, t + h, t_end), a central difference along the path
+    du_dt = (u_fn(z + h * v, t + h, t_end) - u_fn(z - h * v, t - h, t_end)) / (2 * h)
+    torch.testing.assert_close(u, u_fn(z, t, t_end))
+    torch.testing.assert_close(u_target, v + (t_end - t)[:, None] * du_dt, atol=1e-7, rtol=1e-6)
+    assert not u_target.requires_grad and u.requires_grad
+
+
+def test_meanflow_target_is_exact_for_a_true_average_velocity():
+    # Straight paths with a constant velocity c: the average velocity over any interval is c,
+    # so the MeanFlow identity gives u_target = v = c.
+    c = torch.tensor([[1.0, -2.0]]).expand(5, 2)
+    u_fn = lambda z, t, e: c + 0 * z  # noqa: E731
+    u, u_target = meanflow_target(u_fn, torch.randn(5, 2), torch.rand(5), torch.ones(5), c.clone())
+    torch.testing.assert_close(u_target, c)
+
+
+def test_meanflow_loss_is_squared_error_and_masks():
+    u, target = torch.zeros(2, 3, 1), torch.tensor([[[1.0], [1.0], [1.0]], [[2.0], [2.0], [4.0]]])
+    assert float(meanflow_loss(u, target)) == pytest.approx((1 + 8) / 2)
+    mask = torch.tensor([[[1.0], [1.0], [1.0]], [[1.0], [1.0], [0.0]]])
+    assert float(meanflow_loss(u, target, mask=mask)) == pytest.approx((1 + 4) / 2)
+    # adaptive weighting: each sample's loss becomes e / (e + eps)^1 ~ 1
+    assert float(meanflow_loss(u, target, adaptive_weight_power=1.0)) == pytest.approx(1.0, abs=1e-3)

@@ -1,0 +1,174 @@
+import pytest
+import torch
+from lerobot.policies.factory import get_policy_class
+from policy_helpers import branch_chunk, fork_batch, sample_chunks, tiny_config, tiny_policy, train
+
+from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
+from lerobot_flowpolicies.flows import euler
+
+POLICY_TYPES = ("regression_unet", "flow_unet", "meanflow_unet")
+
+
+def branch_distances(chunks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """RMS distance of each chunk (n, T, 2) to the nearest branch, and its sign (+1 / -1 branch)."""
+    plus = branch_chunk()
+    d_plus = (chunks - plus).pow(2).mean(dim=(1, 2)).sqrt()
+    d_minus = (chunks + plus).pow(2).mean(dim=(1, 2)).sqrt()
+    return torch.minimum(d_plus, d_minus), torch.where(d_plus < d_minus, 1.0, -1.0)
+
+
+@pytest.mark.parametrize("policy_type,steps", [("flow_unet", 400), ("meanflow_unet", 600)])
+def test_generative_policies_sample_both_branches_of_a_fork(policy_type, steps):
+    policy = tiny_policy(policy_type)
+    train(policy, steps)
+    chunks = sample_chunks(policy, 256)
+    dist, side = branch_distances(chunks)
+    gap = float(branch_chunk().pow(2).mean().sqrt())  # distance from a branch to their average (0)
+    near = dist < 0.25 * gap
+    assert float(near.float().mean()) > 0.8, f"only {float(near.float().mean()):.2f} of samples near a branch"
+    share_plus = float((side[near] > 0).float().mean())
+    assert 0.2 < share_plus < 0.8, f"one branch dominates: {share_plus:.2f} on +"
+    assert policy.nfe_per_chunk == policy.config.num_inference_steps
+
+
+def test_regression_predicts_the_average_of_the_fork():
+    policy = tiny_policy("regression_unet")
+    train(policy, 300)
+    chunks = sample_chunks(policy, 16)
+    dist, _ = branch_distances(chunks)
+    gap = float(branch_chunk().pow(2).mean().sqrt())
+    assert float(chunks.pow(2).mean().sqrt()) < 0.15 * gap  # near the mean (zero) ...
+    assert float(dist.min()) > 0.75 * gap  # ... and far from both demonstrated chunks
+    assert policy.nfe_per_chunk == 1
+
+
+@pytest.mark.parametrize("policy_type", POLICY_TYPES)
+def test_save_and_load_give_identical_actions(policy_type, tmp_path):
+    policy = tiny_policy(policy_type)
+    train(policy, 3)
+    policy.save_pretrained(tmp_path)
+    assert {"config.json", "model.safetensors"} <= {p.name for p in tmp_path.iterdir()}
+    loaded = get_policy_class(policy_type).from_pretrained(tmp_path)
+    assert loaded.config.type == policy_type
+    torch.testing.assert_close(sample_chunks(loaded, 4), sample_chunks(policy, 4), rtol=0, atol=0)
+    # the LeRobot rollout path: queues, chunking, n_action_steps
+    for p in (policy, loaded):
+        p.reset()
+    obs = {k: v[:1, -1] for k, v in fork_batch(1).items() if k.startswith("observation")}
+    noise = torch.randn(1, 8, 2)
+    assert torch.equal(policy.select_action(dict(obs), noise=noise), loaded.select_action(dict(obs), noise=noise))
+    assert len(policy._queues["action"]) == policy.config.n_action_steps - 1
+
+
+def test_loading_checks_type_and_completeness(tmp_path):
+    tiny_policy("flow_unet").save_pretrained(tmp_path / "flow")
+    with pytest.raises(TypeError, match="holds a 'flow_unet' policy, not a 'meanflow_unet'"):
+        get_policy_class("meanflow_unet").from_pretrained(tmp_path / "flow")
+    (tmp_path / "flow" / "model.safetensors").unlink()
+    with pytest.raises(FileNotFoundError, match="missing model.safetensors"):
+        get_policy_class("flow_unet").from_pretrained(tmp_path / "flow")
+
+
+def test_num_inference_steps_is_the_nfe_and_k1_is_one_euler_step():
+    policy = tiny_policy("flow_unet", num_inference_steps=5)
+    train(policy, 2)
+    batch = fork_batch(3)
+    noise = torch.randn(3, 8, 2)
+    global_cond = policy.diffusion._prepare_global_conditioning(batch)
+    policy.diffusion.generate_actions(batch, noise=noise)
+    assert policy.nfe_per_chunk == 5
+    policy.config.num_inference_steps = 1  # what --policy.num_inference_steps=1 sets at eval time
+    with torch.no_grad():
+        one_step = policy.diffusion.conditional_sample(3, global_cond=global_cond, noise=noise)
+        v0 = policy.diffusion.velocity(noise, torch.zeros(3), global_cond)
+        torch.testing.assert_close(one_step, noise + v0)
+        torch.testing.assert_close(one_step, euler(lambda x, t: policy.diffusion.velocity(x, t, global_cond), noise, 1))
+
+
+def test_meanflow_identity_holds_for_an_analytic_flow():
+    """dz/dt = z: z_t = z_0 e^t, average velocity u(z, t, t_end) = z (e^h - 1) / h with h = t_end - t."""
+    from lerobot_flowpolicies.flows import meanflow_target
+
+    def u_fn(z, t, t_end):
+        h = (t_end - t)[:, None]
+        return z * torch.expm1(h) / h
+
+    z = torch.randn(6, 3, dtype=torch.float64)
+    t = torch.linspace(0.0, 0.5, 6, dtype=torch.float64)
+    t_end = torch.full((6,), 0.9, dtype=torch.float64)
+    u, u_target = meanflow_target(u_fn, z, t, t_end, v=z)
+    torch.testing.assert_close(u_target, u)
+
+
+def test_meanflow_jvp_through_the_unet_matches_finite_differences():
+    policy = tiny_policy("meanflow_unet").double()
+    model = policy.diffusion
+    batch = {k: v.double() if v.is_floating_point() else v for k, v in fork_batch(4).items()}
+    global_cond = model._prepare_global_conditioning(batch)
+    g = torch.Generator().manual_seed(0)
+    z, v = torch.randn(4, 8, 2, generator=g, dtype=torch.float64), torch.randn(4, 8, 2, generator=g, dtype=torch.float64)
+    t, t_end = torch.tensor([0.1, 0.3, 0.5, 0.2], dtype=torch.float64), torch.tensor([0.4, 0.9, 0.5, 1.0], dtype=torch.float64)
+    u_fn = lambda z_, t_, e_: model.average_velocity(z_, t_, e_, global_cond)  # noqa: E731
+    _, du_dt = torch.func.jvp(u_fn, (z, t, t_end), (v, torch.ones_like(t), torch.zeros_like(t_end)))
+    h = 1e-5
+    fd = (u_fn(z + h * v, t + h, t_end) - u_fn(z - h * v, t - h, t_end)) / (2 * h)
+    torch.testing.assert_close(du_dt, fd, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "policy_type,overrides,message",
+    [
+        ("flow_unet", {"coupling": "sinkhorn"}, "Unknown coupling"),
+        ("flow_unet", {"num_inference_steps": 0}, "num_inference_steps must be >= 1"),
+        ("meanflow_unet", {"num_inference_steps": 0}, "num_inference_steps must be >= 1"),
+        ("flow_unet", {"time_distribution": "beta"}, "Unknown time_distribution"),
+        ("regression_unet", {"horizon": 10}, "horizon should be an integer multiple"),
+        ("meanflow_unet", {"equal_time_fraction": 1.5}, "equal_time_fraction"),
+        ("flow_unet", {"n_action_steps": 12}, "n_action_steps"),
+        ("flow_unet", {"reflow_teacher_path": "/nonexistent"}, "no config.json"),
+    ],
+)
+def test_bad_configuration_fails_at_config_time(policy_type, overrides, message):
+    with pytest.raises(ValueError, match=message):
+        tiny_config(policy_type, **overrides)
+
+
+def test_reflow_teacher_must_be_a_flow_unet_of_the_same_shape(tmp_path):
+    tiny_policy("meanflow_unet").save_pretrained(tmp_path / "meanflow")
+    with pytest.raises(ValueError, match="must be a flow_unet checkpoint"):
+        tiny_config("flow_unet", reflow_teacher_path=str(tmp_path / "meanflow"))
+    tiny_policy("flow_unet", horizon=16, n_action_steps=8).save_pretrained(tmp_path / "long")
+    with pytest.raises(ValueError, match="horizon=16"):
+        tiny_config("flow_unet", reflow_teacher_path=str(tmp_path / "long"))
+
+
+def test_reflow_student_learns_the_teachers_straight_paths(tmp_path):
+    teacher = tiny_policy("flow_unet", num_inference_steps=10)
+    train(teacher, 400)
+    teacher.save_pretrained(tmp_path / "teacher")
+    student = tiny_policy("flow_unet", seed=1, num_inference_steps=1, reflow_teacher_path=str(tmp_path / "teacher"),
+                          reflow_teacher_steps=10)
+    train(student, 300)
+    assert not any(name.startswith("_reflow") for name, _ in student.named_modules())
+    assert all(not k.startswith("_reflow") for k in student.state_dict())
+    teacher_model = student.diffusion.reflow_teacher()
+    assert not teacher_model.training and not any(p.requires_grad for p in teacher_model.parameters())
+    # One student step reproduces the teacher's 10-step ODE map from the same noise far better than the
+    # teacher's own single step does, and so lands nearer the demonstrated branches.
+    batch = fork_batch(128)
+    noise = torch.randn(128, 8, 2, generator=torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        target = teacher_model.diffusion.teacher_actions(batch, noise, 10)
+    teacher.config.num_inference_steps = 1
+    student_one, teacher_one = sample_chunks(student, 128, seed=3), sample_chunks(teacher, 128, seed=3)
+    err_student = (student_one - target).pow(2).mean(dim=(1, 2)).sqrt().median()
+    err_teacher = (teacher_one - target).pow(2).mean(dim=(1, 2)).sqrt().median()
+    print(f"median RMS to the teacher's 10-step map: student 1 step {err_student:.3f}, teacher 1 step {err_teacher:.3f}")
+    assert err_student < 0.35 * err_teacher
+    assert float(branch_distances(student_one)[0].mean()) < 0.6 * float(branch_distances(teacher_one)[0].mean())
+
+
+def test_every_policy_type_is_a_lerobot_diffusion_policy_with_our_model():
+    for policy_type in POLICY_TYPES:
+        cls = get_policy_class(policy_type)
+        assert issubclass(cls, UnetChunkPolicy) and cls.name == policy_type
