@@ -1,0 +1,141 @@
+"""Training and sampling for every toy method. The flow math is `lerobot_flowpolicies.flows`, shared with
+the Push-T policies; this file only draws the pairs each method trains on."""
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import Tensor
+from tqdm import tqdm
+
+from lerobot_flowpolicies.flows import euler, linear_path, meanflow_loss, meanflow_sample, meanflow_target, sample_meanflow_times, sample_time
+from toy_flows.data import ToyData
+from toy_flows.model import MLP
+from toy_flows.optimal_transport import sample_plan
+
+PairSampler = Callable[[int, torch.Generator], tuple[Tensor, Tensor]]
+"""(batch_size, generator) -> (x0 (B, 2), x1 (B, 2)): the coupling a method trains on."""
+
+
+@dataclass
+class TrainConfig:
+    steps: int = 5000
+    batch_size: int = 256
+    lr: float = 1e-3
+    seed: int = 0
+
+
+def independent_pairs(data: ToyData) -> PairSampler:
+    def sample(b, g):
+        return data.x0[torch.randint(len(data.x0), (b,), generator=g)], data.x1[torch.randint(len(data.x1), (b,), generator=g)]
+
+    return sample
+
+
+def minibatch_ot_pairs(data: ToyData) -> PairSampler:
+    """Independent batches, re-paired by the exact OT plan inside each batch."""
+    independent = independent_pairs(data)
+
+    def sample(b, g):
+        x0, x1, _ = sample_plan(*independent(b, g))
+        return x0, x1
+
+    return sample
+
+
+def fixed_pairs(x0: Tensor, x1: Tensor) -> PairSampler:
+    """Batches of fixed pairs (x0[i], x1[i]): a global OT plan, or reflow's (noise, ODE solution) pairs."""
+
+    def sample(b, g):
+        i = torch.randint(len(x0), (b,), generator=g)
+        return x0[i], x1[i]
+
+    return sample
+
+
+def _fit(model: MLP, loss_fn: Callable[[torch.Generator], Tensor], cfg: TrainConfig, desc: str) -> float:
+    """Adam on `loss_fn` for cfg.steps steps; returns the training wall time in seconds."""
+    torch.manual_seed(cfg.seed)
+    g = torch.Generator().manual_seed(cfg.seed)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
+    start = time.perf_counter()
+    with tqdm(range(cfg.steps), desc=desc, unit="step", leave=False) as bar:
+        for step in bar:
+            loss = loss_fn(g)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            if step % 200 == 0:
+                bar.set_postfix(loss=f"{loss.item():.4f}")
+    return time.perf_counter() - start
+
+
+def train_flow_matching(model: MLP, pairs: PairSampler, cfg: TrainConfig, desc: str) -> float:
+    """Algorithm 1: regress v(x_t, t) on x1 - x0 along straight paths, for the pairs `pairs` draws."""
+
+    def loss(g):
+        x0, x1 = pairs(cfg.batch_size, g)
+        t = sample_time(len(x0), generator=g)
+        x_t, v = linear_path(x0, x1, t)
+        return F.mse_loss(model(x_t, t), v)
+
+    return _fit(model, loss, cfg, desc)
+
+
+def train_meanflow(
+    model: MLP, pairs: PairSampler, cfg: TrainConfig, equal_fraction: float = 0.75, adaptive_weight_power: float = 1.0
+) -> float:
+    """Algorithm 3 (MeanFlow): u(z, t, t_end) against v + (t_end - t) du/dt from a jvp, squared error."""
+
+    def loss(g):
+        x0, x1 = pairs(cfg.batch_size, g)
+        t, t_end = sample_meanflow_times(len(x0), equal_fraction, generator=g)
+        z, v = linear_path(x0, x1, t)
+        u, u_target = meanflow_target(model, z, t, t_end, v)
+        return meanflow_loss(u, u_target, adaptive_weight_power)
+
+    return _fit(model, loss, cfg, "meanflow")
+
+
+def train_ot_generator(model: MLP, data: ToyData, cfg: TrainConfig) -> float:
+    """Ours: a one-step map g(z) = z + f(z) trained on fresh noise, re-paired every step.
+
+    Each step draws fresh noise z and a batch of targets y, pushes z through g, pairs the *generated*
+    points with the targets by the exact OT plan, and regresses g(z_i) on its partner. That is gradient
+    descent on the minibatch W2^2 between g's output and the target (by the envelope theorem the plan
+    is held fixed in the gradient). A flow's coupling is fixed between noise and data before training;
+    here it is re-solved against what g produces now, so a point that lands between two clusters is
+    pulled to whichever one it is nearest in the optimal assignment rather than to their average.
+    """
+
+    def loss(g):
+        z = torch.randn(cfg.batch_size, 2, generator=g)
+        y = data.x1[torch.randint(len(data.x1), (cfg.batch_size,), generator=g)]
+        out = generate_one_step(model, z)
+        _, partner, _ = sample_plan(out.detach(), y)
+        return F.mse_loss(out, partner)
+
+    return _fit(model, loss, cfg, "ours: OT generator")
+
+
+def generate_one_step(model: MLP, noise: Tensor) -> Tensor:
+    return noise + model(noise)
+
+
+@torch.no_grad()
+def generate(kind: str, model: MLP, noise: Tensor, steps: int, return_trajectory: bool = False) -> Tensor:
+    """Samples (N, 2), or trajectories (steps + 1, N, 2), from `noise` with `steps` network calls."""
+    if kind == "velocity":
+        return euler(model, noise, steps, return_trajectory)
+    if kind == "meanflow":
+        return meanflow_sample(model, noise, steps, return_trajectory)
+    if kind == "one_step":
+        if steps != 1:
+            raise ValueError("a one-step generator makes exactly one network call")
+        out = generate_one_step(model, noise)
+        return torch.stack([noise, out]) if return_trajectory else out
+    raise ValueError(f"unknown sampler kind {kind!r}")
