@@ -18,7 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from lerobot_flowpolicies.datasets.pusht_replay import check_episode, image_error
-from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env, place_state
+from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env
 from lerobot_flowpolicies.datasets.pusht_zarr import load_pusht_zarr
 
 REPORT = Path(__file__).resolve().parents[1] / "report"
@@ -41,10 +41,9 @@ def overlay_figure(data: dict, frame: int, path: Path) -> None:
     env = make_pusht_env()
     state, image = data["state"][frame], np.asarray(data["img"][frame]).astype(np.uint8)
     panels = [("recorded image", image)]
-    for order, label in (("angle_first", "angle first (ours)"), ("position_first", "position first (gym-pusht)")):
-        place_state(env, state, angle_first=order == "angle_first")
-        render = env._render()
+    for order, label in (("angle_first", "angle first (ours)"), ("set_state", "gym-pusht reset_to_state")):
         err = image_error(env, state, image, order)
+        render = env._render()
         panels.append((f"{label}\n|diff| {err:.1f}", (0.5 * image + 0.5 * render).astype(np.uint8)))
     fig, axes = plt.subplots(1, 3, figsize=(9, 3.3))
     for ax, (title, img) in zip(axes, panels, strict=True):

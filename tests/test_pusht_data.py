@@ -3,7 +3,7 @@ import pytest
 import zarr
 
 from lerobot_flowpolicies.datasets import pusht_zarr as converter
-from lerobot_flowpolicies.datasets.pusht_replay import check_episode
+from lerobot_flowpolicies.datasets.pusht_replay import check_episode, place
 from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env, place_state
 from lerobot_flowpolicies.datasets.pusht_zarr import PushTZarrError, convert, load_pusht_zarr
 
@@ -34,9 +34,10 @@ def test_keypoints_equal_what_gym_pusht_shows_the_policy(tiny_pusht, pusht_zarr)
         np.testing.assert_allclose(tiny_pusht[idx]["observation.environment_state"].numpy(), obs["environment_state"], rtol=1e-6)
         np.testing.assert_allclose(obs["agent_pos"], data["state"][idx, :2])
         np.testing.assert_allclose(env.block.position, data["state"][idx, 2:4], atol=1e-9)
-    # and they are not the zarr's own 9-keypoint encoding, nor invariant to the placement order:
-    place_state(env, data["state"][57], angle_first=False)
-    assert not np.allclose(env.get_obs()["environment_state"], tiny_pusht[57]["observation.environment_state"].numpy())
+    # gym-pusht's own reset_to_state places the block elsewhere (position before angle, then physics):
+    place(env, data["state"][57], "set_state")
+    moved = np.abs(env.get_obs()["environment_state"] - tiny_pusht[57]["observation.environment_state"].numpy()).max()
+    assert moved > 1.0  # px of 512
 
 
 def test_images_are_stored_as_uint8_rgb(tmp_path, pusht_zarr):

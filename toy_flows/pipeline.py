@@ -102,22 +102,26 @@ def train_meanflow(
 
 
 def train_ot_generator(model: MLP, data: ToyData, cfg: TrainConfig) -> float:
-    """Ours: a one-step map g(z) = z + f(z) trained on fresh noise, re-paired every step.
+    """Ours: a one-step map g(z) = z + f(z), trained on fresh noise against re-solved OT pairs.
 
-    Each step draws fresh noise z and a batch of targets y, pushes z through g, pairs the *generated*
-    points with the targets by the exact OT plan, and regresses g(z_i) on its partner. That is gradient
-    descent on the minibatch W2^2 between g's output and the target (by the envelope theorem the plan
-    is held fixed in the gradient). A flow's coupling is fixed between noise and data before training;
-    here it is re-solved against what g produces now, so a point that lands between two clusters is
-    pulled to whichever one it is nearest in the optimal assignment rather than to their average.
+    A flow fixes its coupling between noise and data before training. Here, each step pushes fresh noise
+    through g and pairs the *generated* points with a batch of targets by the exact OT plan, then regresses
+    each generated point on its partner: gradient descent on the minibatch W2^2 between g's output and the
+    target (the plan is held fixed in the gradient, by the envelope theorem). A point that lands between
+    two clusters is pulled to one of them, not to their average. Minibatch W2^2 is biased: it is not
+    minimised by the target itself but by a more concentrated distribution. We subtract half the minibatch
+    W2^2 between two independent generated batches (as in debiased Sinkhorn divergences, Feydy et al.
+    2019, with exact plans): each generated point is also pushed away from its OT partner in the other
+    generated batch, which cancels the contraction. Never sees the fixed x0, so it cannot memorise pairs.
     """
 
     def loss(g):
-        z = torch.randn(cfg.batch_size, 2, generator=g)
+        z = torch.randn(2 * cfg.batch_size, 2, generator=g)
         y = data.x1[torch.randint(len(data.x1), (cfg.batch_size,), generator=g)]
-        out = generate_one_step(model, z)
+        out, other = generate_one_step(model, z).chunk(2)
         _, partner, _ = sample_plan(out.detach(), y)
-        return F.mse_loss(out, partner)
+        _, twin, _ = sample_plan(out.detach(), other.detach())
+        return F.mse_loss(out, partner) - 0.5 * F.mse_loss(out, twin)
 
     return _fit(model, loss, cfg, "ours: OT generator")
 

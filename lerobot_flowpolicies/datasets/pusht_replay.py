@@ -39,6 +39,27 @@ def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.abs((a - b + np.pi) % (2 * np.pi) - np.pi)
 
 
+ORDERS = ("angle_first", "position_first", "set_state")
+
+
+def place(env: PushTEnv, state: np.ndarray, order: str) -> None:
+    """Put a recorded state into `env` in one of three ways:
+    - angle_first: ours (`place_state`), exact whatever the env held before;
+    - set_state: gym-pusht's public path, `reset(options={"reset_to_state": state})`: fresh bodies, then
+      position, angle and one physics step;
+    - position_first: fresh bodies, then position and angle, without the physics step.
+    """
+    if order == "angle_first":
+        place_state(env, state)
+    elif order == "set_state":
+        env.reset(options={"reset_to_state": state})
+    elif order == "position_first":
+        env._setup()
+        place_state(env, state, angle_first=False)
+    else:
+        raise ValueError(f"unknown order {order!r}; choose one of {ORDERS}")
+
+
 def replay(
     env: PushTEnv, states: np.ndarray, actions: np.ndarray, order: str
 ) -> tuple[np.ndarray, np.ndarray, list[float]]:
@@ -47,10 +68,7 @@ def replay(
     Returns the block position error (px) and angle error (rad) against the recorded states at each
     step after the first, each (T-1,) (or (1,) zeros for a one-frame episode), and the coverage per step.
     """
-    if order == "set_state":
-        env._set_state(states[0])
-    else:
-        place_state(env, states[0], angle_first=order == "angle_first")
+    place(env, states[0], order)
     pose, cov = [], []
     for action in actions[:-1]:
         env.step(action)
@@ -63,11 +81,8 @@ def replay(
 
 
 def image_error(env: PushTEnv, state: np.ndarray, image: np.ndarray, order: str) -> float:
-    """Mean |render - recorded| in [0, 255] at one recorded state; order: angle_first|position_first|set_state."""
-    if order == "set_state":
-        env._set_state(state)  # gym-pusht's own: position, angle, then one physics step
-    else:
-        place_state(env, state, angle_first=order == "angle_first")
+    """Mean |render - recorded| in [0, 255] at one recorded state placed by `place(env, state, order)`."""
+    place(env, state, order)
     return float(np.abs(env._render().astype(np.float32) - image.astype(np.float32)).mean())
 
 
@@ -82,7 +97,7 @@ def check_episode(
     frames = np.linspace(0, len(states) - 1, min(n_image_frames, len(states))).round().astype(int)
     errors = {
         order: float(np.mean([image_error(env, states[i], images[i], order) for i in frames]))
-        for order in ("angle_first", "position_first", "set_state")
+        for order in ORDERS
     }
 
     recorded_cov = []

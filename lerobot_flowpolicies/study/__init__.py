@@ -1,0 +1,1 @@
+"""The Push-T study's training path: lerobot-train itself, fed training windows from memory."""

@@ -1,0 +1,43 @@
+"""`lerobot-train`, with its training windows gathered from memory (`InMemoryWindows`).
+
+    python -m lerobot_flowpolicies.study.train <the same arguments as lerobot-train>
+
+Everything but the dataset object is lerobot-train's own code: config parsing, policy, processors,
+optimizer and scheduler presets, the episode-aware sampler, accelerate, logging, checkpoints and
+`--resume`. For keypoint-only datasets; `lerobot-train` stays the documented user path.
+"""
+
+import re
+
+import lerobot.scripts.lerobot_train as lerobot_train
+from lerobot.datasets.factory import make_train_eval_datasets
+
+from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
+
+
+_LOG_LINE = re.compile(r"step:(\S+) .*?loss:(\S+) .*?updt_s:(\S+) data_s:(\S+)")
+
+
+def parse_train_log(text: str) -> list[dict]:
+    """The metrics lerobot-train logs every `log_freq` steps: step, loss, update and data seconds per step
+    (means over the interval)."""
+
+    def step(s: str) -> int:
+        return round(float(s.rstrip("K")) * (1000 if s.endswith("K") else 1))
+
+    return [{"step": step(s), "loss": float(loss), "update_s": float(u), "data_s": float(d)}
+            for s, loss, u, d in _LOG_LINE.findall(text)]
+
+
+def make_in_memory_datasets(cfg):
+    dataset, eval_dataset = make_train_eval_datasets(cfg)
+    return InMemoryWindows(dataset), eval_dataset
+
+
+def main() -> None:
+    lerobot_train.make_train_eval_datasets = make_in_memory_datasets
+    lerobot_train.main()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,121 @@
+"""Training speed and per-chunk inference latency of every policy setting, in one run, on this machine.
+
+    python scripts/benchmark_policies.py [--threads 2] [--train-steps 30] [--calls 100]
+
+All settings use the CPU keypoint config (configs/pusht_keypoints_cpu.json: UNet (64, 128, 256), batch 64)
+on the local Push-T keypoint dataset. Speed does not depend on the weights, so policies are built fresh
+(the reflow teacher is a fresh flow_unet). Train step: preprocessor + forward + backward + Adam on a batch
+of real windows (data loading excluded). Latency: `predict_action_chunk` at batch 1, median of `--calls`
+calls. NFE: UNet calls per chunk, counted by a forward hook on the UNet (so LeRobot's diffusion is counted
+the same way). Writes report/results/benchmark_cpu.{json,md}.
+"""
+
+import argparse
+import json
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.policies.factory import make_policy, make_pre_post_processors
+from torch.utils.data import default_collate
+
+import lerobot_flowpolicies  # noqa: F401
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = json.loads((REPO / "configs/pusht_keypoints_cpu.json").read_text())
+# setting -> (policy type, config overrides)
+SETTINGS = {
+    "diffusion_ddpm100": ("diffusion", {"num_inference_steps": 100}),
+    "diffusion_ddim10": ("diffusion", {"noise_scheduler_type": "DDIM", "num_inference_steps": 10}),
+    "regression_unet": ("regression_unet", {}),
+    "flow_unet_k1": ("flow_unet", {"num_inference_steps": 1}),
+    "flow_unet_k2": ("flow_unet", {"num_inference_steps": 2}),
+    "flow_unet_k10": ("flow_unet", {"num_inference_steps": 10}),
+    "flow_unet_reflow_k1": ("flow_unet", {"num_inference_steps": 1, "reflow_teacher_path": "{teacher}"}),
+    "meanflow_unet_k1": ("meanflow_unet", {"num_inference_steps": 1}),
+}
+
+
+def policy_config(policy_type: str, overrides: dict) -> PreTrainedConfig:
+    fields = {k: v for k, v in CONFIG["policy"].items() if k != "type"}
+    fields["down_dims"] = tuple(fields["down_dims"])
+    return PreTrainedConfig.get_choice_class(policy_type)(**(fields | overrides))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--train-steps", type=int, default=30)
+    parser.add_argument("--calls", type=int, default=100)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+
+    probe = policy_config("flow_unet", {})
+    fps = 10
+    delta = {k: [i / fps for i in probe.observation_delta_indices] for k in ("observation.state", "observation.environment_state")}
+    dataset = LeRobotDataset(CONFIG["dataset"]["repo_id"], delta_timestamps=delta | {"action": [i / fps for i in probe.action_delta_indices]})
+    windows = [dataset[i] for i in torch.randperm(len(dataset))[: 64 * 4].tolist()]
+    teacher_dir = Path(tempfile.mkdtemp()) / "teacher"
+    make_policy(policy_config("flow_unet", {}), ds_meta=dataset.meta).save_pretrained(teacher_dir)
+
+    rows = []
+    for setting, (policy_type, overrides) in SETTINGS.items():
+        overrides = {k: (str(teacher_dir) if v == "{teacher}" else v) for k, v in overrides.items()}
+        cfg = policy_config(policy_type, overrides)
+        policy = make_policy(cfg, ds_meta=dataset.meta)
+        pre, _ = make_pre_post_processors(cfg, dataset_stats=dataset.meta.stats)
+        calls = []
+        policy.diffusion.unet.register_forward_hook(lambda *_: calls.append(1))
+
+        optimizer = cfg.get_optimizer_preset().build(policy.parameters())
+        policy.train()
+        step_times = []
+        for step in range(args.train_steps + 3):
+            batch = pre(default_collate(windows[64 * (step % 4) : 64 * (step % 4 + 1)]))
+            start = time.perf_counter()
+            loss, _ = policy.forward(batch)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            if step >= 3:
+                step_times.append(time.perf_counter() - start)
+
+        policy.eval()
+        obs = pre(default_collate(windows[:1]))
+        obs = {k: v for k, v in obs.items() if k.startswith("observation.") and not k.endswith("_is_pad")}
+        latencies = []
+        with torch.no_grad():
+            for i in range(args.calls + 5):
+                calls.clear()
+                start = time.perf_counter()
+                policy.predict_action_chunk(obs)
+                if i >= 5:
+                    latencies.append(time.perf_counter() - start)
+        rows.append({"setting": setting, "policy_type": policy_type, "nfe_per_chunk": len(calls),
+                     "train_step_s": statistics.median(step_times), "train_steps_per_s": 1 / statistics.median(step_times),
+                     "chunk_latency_ms_median": 1000 * statistics.median(latencies),
+                     "chunk_latency_ms_p90": 1000 * statistics.quantiles(latencies, n=10)[-1]})
+        print(rows[-1], flush=True)
+
+    machine = f"{platform.processor() or platform.machine()}, {args.threads} torch threads, no GPU"
+    out = {"machine": machine, "torch": torch.__version__, "command": "python scripts/benchmark_policies.py "
+           f"--threads {args.threads} --train-steps {args.train_steps} --calls {args.calls}", "rows": rows}
+    (REPO / "report/results").mkdir(parents=True, exist_ok=True)
+    (REPO / "report/results/benchmark_cpu.json").write_text(json.dumps(out, indent=1))
+    lines = [f"Machine: {machine}; command: `{out['command']}`", "",
+             "| setting | NFE / chunk | train step (batch 64) | train steps/s | chunk latency, batch 1 (median) | p90 |",
+             "|---|---:|---:|---:|---:|---:|"]
+    lines += [f"| {r['setting']} | {r['nfe_per_chunk']} | {1000 * r['train_step_s']:.0f} ms | {r['train_steps_per_s']:.1f} | "
+              f"{r['chunk_latency_ms_median']:.1f} ms | {r['chunk_latency_ms_p90']:.1f} ms |" for r in rows]
+    (REPO / "report/results/benchmark_cpu.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,151 @@
+"""The Push-T study, resumable: train every policy on the same budget, evaluate every setting, write results.
+
+    python scripts/pusht_study.py [--policies diffusion regression_unet ...] [--steps 20000] [--git-commit]
+
+Training runs `python -m lerobot_flowpolicies.study.train` (lerobot-train fed from memory) on
+configs/pusht_keypoints_cpu.json, checkpoints under outputs/pusht_study/ (not committed). A run cut off
+resumes from its last checkpoint (`--resume=true`). Each setting is evaluated with lerobot-eval at 25% and
+50% of the budget (50 episodes) and at 100% (100 episodes), on the same env seeds for all, and its result
+(per-episode outcomes, command, git revision) is written to report/results/pusht/<setting>/step_<N>.json
+as soon as it exists, and committed with --git-commit. Whatever exists is skipped.
+"""
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from lerobot_flowpolicies.study.media import video_to_gif
+from lerobot_flowpolicies.study.train import parse_train_log
+
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "report/results/pusht"
+GIFS = REPO / "report/gifs"
+WORK = REPO / "outputs/pusht_study"
+EVAL_SEED = 100_000
+BIN = Path(sys.executable).parent
+
+# training run -> extra lerobot-train flags ({teacher} is the flow_unet run's final checkpoint)
+TRAININGS = {
+    "diffusion": ["--policy.type=diffusion"],
+    "regression_unet": ["--policy.type=regression_unet"],
+    "flow_unet": ["--policy.type=flow_unet"],
+    "flow_unet_reflow": ["--policy.type=flow_unet", "--policy.reflow_teacher_path={teacher}", "--policy.num_inference_steps=1"],
+    "meanflow_unet": ["--policy.type=meanflow_unet"],
+}
+# evaluated setting -> (training run, extra lerobot-eval flags)
+SETTINGS = {
+    "diffusion_ddpm100": ("diffusion", ["--policy.num_inference_steps=100"]),
+    "diffusion_ddim10": ("diffusion", ["--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10"]),
+    "regression_unet": ("regression_unet", []),
+    "flow_unet_k1": ("flow_unet", ["--policy.num_inference_steps=1"]),
+    "flow_unet_k2": ("flow_unet", ["--policy.num_inference_steps=2"]),
+    "flow_unet_k10": ("flow_unet", ["--policy.num_inference_steps=10"]),
+    "flow_unet_reflow_k1": ("flow_unet_reflow", ["--policy.num_inference_steps=1"]),
+    "meanflow_unet_k1": ("meanflow_unet", ["--policy.num_inference_steps=1"]),
+}
+
+
+def git_revision() -> str:
+    return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=REPO).stdout.strip()
+
+
+def commit(paths: list[Path], message: str) -> None:
+    subprocess.run(["git", "add", *map(str, paths)], cwd=REPO, check=True)
+    subprocess.run(["git", "commit", "-q", "-m", message, "--", *map(str, paths)], cwd=REPO, check=False)
+
+
+def checkpoint(run: str, step: int) -> Path:
+    return WORK / run / "checkpoints" / f"{step:06d}" / "pretrained_model"
+
+
+def train(run: str, steps: int, save_freq: int, git_commit: bool) -> None:
+    out = WORK / run
+    if checkpoint(run, steps).is_dir():
+        return
+    extra = [f.format(teacher=checkpoint("flow_unet", steps)) for f in TRAININGS[run]]
+    last = out / "checkpoints" / "last"
+    if last.is_dir():
+        cmd = [sys.executable, "-m", "lerobot_flowpolicies.study.train", "--resume=true",
+               f"--config_path={last / 'pretrained_model' / 'train_config.json'}"]
+    else:
+        shutil.rmtree(out, ignore_errors=True)
+        cmd = [sys.executable, "-m", "lerobot_flowpolicies.study.train", f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
+               *extra, f"--steps={steps}", f"--save_freq={save_freq}", "--seed=1000", f"--output_dir={out}"]
+    start_step = int(json.loads((last / "training_state" / "training_step.json").read_text())["step"]) if last.is_dir() else 0
+    print(f"[study] training {run} from step {start_step}: {' '.join(cmd)}", flush=True)
+    start = time.perf_counter()
+    WORK.mkdir(parents=True, exist_ok=True)
+    with open(WORK / f"{run}.log", "a") as log:
+        subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+    wall = time.perf_counter() - start
+    info_path = RESULTS / f"train_{run}.json"
+    info = json.loads(info_path.read_text()) if info_path.exists() else {"run": run, "segments": []}
+    logged = [r for r in parse_train_log((WORK / f"{run}.log").read_text()) if r["step"] > start_step]
+    info["segments"].append({"from_step": start_step, "to_step": steps, "wall_s": wall, "command": " ".join(cmd),
+                             "logged_step_s": sum(r["update_s"] + r["data_s"] for r in logged) / max(len(logged), 1),
+                             "git_revision": git_revision(), "machine": "2 CPU cores (no GPU)"})
+    info["wall_s"] = sum(s["wall_s"] for s in info["segments"])
+    info["steps_per_s"] = steps / info["wall_s"]
+    info["logged_steps_per_s"] = 1 / (sum(s["logged_step_s"] * (s["to_step"] - s["from_step"]) for s in info["segments"]) / steps)
+    info["train_log"] = parse_train_log((WORK / f"{run}.log").read_text())
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    info_path.write_text(json.dumps(info, indent=1))
+    if git_commit:
+        commit([info_path], f"Push-T study: trained {run} ({steps} steps)")
+
+
+def evaluate(setting: str, step: int, n_episodes: int, final: bool, git_commit: bool) -> None:
+    run, flags = SETTINGS[setting]
+    path = RESULTS / setting / f"step_{step:06d}.json"
+    if path.exists() or not checkpoint(run, step).is_dir():
+        return
+    out = WORK / "eval" / setting / f"{step:06d}"
+    shutil.rmtree(out, ignore_errors=True)
+    cmd = [str(BIN / "lerobot-eval"), f"--policy.path={checkpoint(run, step)}", *flags, "--env.type=pusht",
+           "--env.obs_type=environment_state_agent_pos", "--env.episode_length=300", f"--eval.n_episodes={n_episodes}",
+           "--eval.batch_size=50", "--eval.use_async_envs=false", f"--seed={EVAL_SEED}", f"--output_dir={out}"]
+    print(f"[study] evaluating {setting} at step {step} on {n_episodes} episodes", flush=True)
+    start = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, cwd=REPO, env={"HF_HUB_OFFLINE": "1", "SDL_VIDEODRIVER": "dummy", "PATH": str(BIN)})
+    wall = time.perf_counter() - start
+    info = json.loads((out / "eval_info.json").read_text())
+    metrics = info["per_task"][0]["metrics"]
+    result = {"setting": setting, "training_run": run, "step": step, "n_episodes": n_episodes, "env_seeds": [EVAL_SEED, EVAL_SEED + n_episodes - 1],
+              "successes": metrics["successes"], "max_rewards": metrics["max_rewards"], "sum_rewards": metrics["sum_rewards"],
+              "pc_success": info["overall"]["pc_success"], "avg_max_reward": info["overall"]["avg_max_reward"],
+              "eval_wall_s": wall, "command": " ".join(cmd), "git_revision": git_revision(), "machine": "2 CPU cores (no GPU)",
+              "gifs": []}
+    if final:  # rollouts of the first two env seeds, the same two for every setting
+        GIFS.mkdir(parents=True, exist_ok=True)
+        for i, video in enumerate(metrics["video_paths"][:2]):
+            gif = GIFS / f"{setting}_seed{EVAL_SEED + i}.gif"
+            video_to_gif(video, gif)
+            result["gifs"].append(str(gif.relative_to(REPO)))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=1))
+    if git_commit:
+        commit([path, *(REPO / g for g in result["gifs"])], f"Push-T study: {setting} at step {step}: {result['pc_success']:.0f}% success, "
+                       f"avg max reward {result['avg_max_reward']:.3f}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--policies", nargs="+", default=list(TRAININGS), choices=list(TRAININGS))
+    parser.add_argument("--steps", type=int, default=20_000)
+    parser.add_argument("--git-commit", action="store_true", help="commit each result file as it is written")
+    args = parser.parse_args()
+    points = [(args.steps // 4, 50), (args.steps // 2, 50), (args.steps, 100)]
+    for run in args.policies:
+        train(run, args.steps, args.steps // 4, args.git_commit)
+        for setting, (setting_run, _) in SETTINGS.items():
+            if setting_run == run:
+                for step, n in points:
+                    evaluate(setting, step, n, step == args.steps, args.git_commit)
+
+
+if __name__ == "__main__":
+    main()

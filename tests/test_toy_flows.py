@@ -1,0 +1,83 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_flowpolicies.flows import meanflow_target
+from toy_flows import run
+from toy_flows.data import ToyData, load_target, pentagon_clusters
+from toy_flows.model import MLP
+from toy_flows.optimal_transport import coupling_cost, minibatch_pairing, sample_plan, wasserstein
+from toy_flows.pipeline import generate
+
+
+def test_sample_plan_is_a_permutation_and_lowers_cost():
+    data = ToyData.make(seed=0, n=256)
+    x0, x1_paired, j = sample_plan(data.x0, data.x1)
+    assert sorted(j.tolist()) == list(range(256))
+    assert torch.equal(x1_paired, data.x1[j]) and x0 is data.x0
+    assert coupling_cost(data.x0, data.x1, j) < 0.5 * coupling_cost(data.x0, data.x1, torch.arange(256))
+
+
+def test_minibatch_plans_approach_the_global_plan():
+    data = ToyData.make(seed=0, n=512)
+    _, _, j_global = sample_plan(data.x0, data.x1)
+    costs = [coupling_cost(data.x0, data.x1, minibatch_pairing(data.x0, data.x1, b)) for b in (8, 64, 512)]
+    assert costs[0] > costs[1] > costs[2]
+    assert costs[2] == pytest.approx(coupling_cost(data.x0, data.x1, j_global), rel=1e-6)
+
+
+def test_wasserstein_of_a_set_with_itself_is_zero_and_of_a_shift_is_the_shift():
+    x = torch.randn(300, 2)
+    assert wasserstein(x, x) == pytest.approx(0.0, abs=1e-6)
+    assert wasserstein(x, x + torch.tensor([3.0, 4.0])) == pytest.approx(5.0, rel=1e-6)
+    assert wasserstein(x, x + torch.tensor([3.0, 4.0]), p=1) == pytest.approx(5.0, rel=1e-6)
+
+
+def test_data_is_fixed_by_the_seed_and_repeats_the_target():
+    a, b = ToyData.make(seed=3), ToyData.make(seed=3)
+    assert torch.equal(a.x0, b.x0) and torch.equal(a.x1, b.x1) and not torch.equal(a.x0, a.fresh_noise)
+    assert a.x0.shape == a.x1.shape == (3000, 2) and len(a.target_points) == 150
+    assert len(torch.unique(a.x1, dim=0)) == 150
+
+
+def test_load_target_rejects_bad_arrays(tmp_path):
+    np.save(tmp_path / "bad.npy", np.zeros((10, 3)))
+    with pytest.raises(ValueError, match=r"\(N >= 2, 2\)"):
+        load_target(tmp_path / "bad.npy")
+
+
+def test_generate_one_euler_step_is_x0_plus_v():
+    model = MLP(1)
+    x0 = torch.randn(50, 2)
+    with torch.no_grad():
+        torch.testing.assert_close(generate("velocity", model, x0, 1), x0 + model(x0, torch.zeros(50)))
+    with pytest.raises(ValueError, match="exactly one"):
+        generate("one_step", MLP(0), x0, 2)
+
+
+def test_meanflow_jvp_on_the_toy_mlp_matches_finite_differences():
+    model = MLP(2).double()
+    z, v = torch.randn(16, 2, dtype=torch.float64), torch.randn(16, 2, dtype=torch.float64)
+    t, t_end = torch.rand(16, dtype=torch.float64) * 0.5, torch.full((16,), 0.8, dtype=torch.float64)
+    u, u_target = meanflow_target(model, z, t, t_end, v)
+    h = 1e-6
+    du_dt = (model(z + h * v, t + h, t_end) - model(z - h * v, t - h, t_end)) / (2 * h)
+    torch.testing.assert_close(u_target, v + (t_end - t)[:, None] * du_dt, rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_run_quick_writes_every_figure_and_the_table(tmp_path):
+    target = tmp_path / "target.npy"
+    np.save(target, pentagon_clusters(n=60, seed=1))
+    results = run.main(["--quick", "--target", str(target), "--figures", str(tmp_path / "fig"), "--results", str(tmp_path / "res")])
+    methods = ("fm", "ot_minibatch", "ot_global", "reflow", "meanflow")
+    expected = {f"{m}_{k}_steps.png" for m in methods for k in (1, 1000)} | {
+        "ours_1_steps.png", "ours_map_grid.png", "w2_vs_nfe.png", "minibatch_ot_study.png"}
+    assert expected <= {p.name for p in (tmp_path / "fig").iterdir()}
+    table = json.loads((tmp_path / "res" / "toy_flows.json").read_text())["table"]
+    assert {r["method"] for r in table} == set(methods) | {"ours"}
+    assert all(r["w2_fixed_x0"] > 0 and r["w1_fresh_noise"] > 0 for r in table)
+    assert "| ours: OT generator (1 step) | 1 |" in (tmp_path / "res" / "toy_flows.md").read_text()
+    assert results["floor"]["n"] == 500
