@@ -58,8 +58,14 @@ def main() -> None:
 
     probe = policy_config("flow_unet", {})
     fps = 10
-    delta = {k: [i / fps for i in probe.observation_delta_indices] for k in ("observation.state", "observation.environment_state")}
-    dataset = LeRobotDataset(CONFIG["dataset"]["repo_id"], delta_timestamps=delta | {"action": [i / fps for i in probe.action_delta_indices]})
+    delta = {
+        k: [i / fps for i in probe.observation_delta_indices]
+        for k in ("observation.state", "observation.environment_state")
+    }
+    dataset = LeRobotDataset(
+        CONFIG["dataset"]["repo_id"],
+        delta_timestamps=delta | {"action": [i / fps for i in probe.action_delta_indices]},
+    )
     windows = [dataset[i] for i in torch.randperm(len(dataset))[: 64 * 4].tolist()]
     teacher_dir = Path(tempfile.mkdtemp()) / "teacher"
     make_policy(policy_config("flow_unet", {}), ds_meta=dataset.meta).save_pretrained(teacher_dir)
@@ -71,7 +77,7 @@ def main() -> None:
         policy = make_policy(cfg, ds_meta=dataset.meta)
         pre, _ = make_pre_post_processors(cfg, dataset_stats=dataset.meta.stats)
         calls = []
-        policy.diffusion.unet.register_forward_hook(lambda *_: calls.append(1))
+        policy.diffusion.unet.register_forward_hook(lambda *_, calls=calls: calls.append(1))
 
         optimizer = cfg.get_optimizer_preset().build(policy.parameters())
         policy.train()
@@ -97,22 +103,40 @@ def main() -> None:
                 policy.predict_action_chunk(obs)
                 if i >= 5:
                     latencies.append(time.perf_counter() - start)
-        rows.append({"setting": setting, "policy_type": policy_type, "nfe_per_chunk": len(calls),
-                     "train_step_s": statistics.median(step_times), "train_steps_per_s": 1 / statistics.median(step_times),
-                     "chunk_latency_ms_median": 1000 * statistics.median(latencies),
-                     "chunk_latency_ms_p90": 1000 * statistics.quantiles(latencies, n=10)[-1]})
+        rows.append(
+            {
+                "setting": setting,
+                "policy_type": policy_type,
+                "nfe_per_chunk": len(calls),
+                "train_step_s": statistics.median(step_times),
+                "train_steps_per_s": 1 / statistics.median(step_times),
+                "chunk_latency_ms_median": 1000 * statistics.median(latencies),
+                "chunk_latency_ms_p90": 1000 * statistics.quantiles(latencies, n=10)[-1],
+            }
+        )
         print(rows[-1], flush=True)
 
     machine = f"{platform.processor() or platform.machine()}, {args.threads} torch threads, no GPU"
-    out = {"machine": machine, "torch": torch.__version__, "command": "python scripts/benchmark_policies.py "
-           f"--threads {args.threads} --train-steps {args.train_steps} --calls {args.calls}", "rows": rows}
+    out = {
+        "machine": machine,
+        "torch": torch.__version__,
+        "command": "python scripts/benchmark_policies.py "
+        f"--threads {args.threads} --train-steps {args.train_steps} --calls {args.calls}",
+        "rows": rows,
+    }
     (REPO / "report/results").mkdir(parents=True, exist_ok=True)
     (REPO / "report/results/benchmark_cpu.json").write_text(json.dumps(out, indent=1))
-    lines = [f"Machine: {machine}; command: `{out['command']}`", "",
-             "| setting | NFE / chunk | train step (batch 64) | train steps/s | chunk latency, batch 1 (median) | p90 |",
-             "|---|---:|---:|---:|---:|---:|"]
-    lines += [f"| {r['setting']} | {r['nfe_per_chunk']} | {1000 * r['train_step_s']:.0f} ms | {r['train_steps_per_s']:.1f} | "
-              f"{r['chunk_latency_ms_median']:.1f} ms | {r['chunk_latency_ms_p90']:.1f} ms |" for r in rows]
+    lines = [
+        f"Machine: {machine}; command: `{out['command']}`",
+        "",
+        "| setting | NFE / chunk | train step (batch 64) | train steps/s | chunk latency, batch 1 (median) | p90 |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {r['setting']} | {r['nfe_per_chunk']} | {1000 * r['train_step_s']:.0f} ms | {r['train_steps_per_s']:.1f} | "
+        f"{r['chunk_latency_ms_median']:.1f} ms | {r['chunk_latency_ms_p90']:.1f} ms |"
+        for r in rows
+    ]
     (REPO / "report/results/benchmark_cpu.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -24,13 +24,31 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def run(trainer: list[str], steps: int, policy_type: str, out: Path) -> dict:
-    args = [*trainer, f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}", f"--policy.type={policy_type}",
-            f"--steps={steps}", "--log_freq=10", f"--save_freq={steps}", "--seed=1000", f"--output_dir={out}"]
+    args = [
+        *trainer,
+        f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
+        f"--policy.type={policy_type}",
+        f"--steps={steps}",
+        "--log_freq=10",
+        f"--save_freq={steps}",
+        "--seed=1000",
+        f"--output_dir={out}",
+    ]
     start = time.perf_counter()
-    proc = subprocess.run(args, capture_output=True, text=True, check=True, env={"HF_HUB_OFFLINE": "1", "PATH": str(Path(sys.executable).parent)})
+    proc = subprocess.run(
+        args,
+        capture_output=True,
+        text=True,
+        check=True,
+        env={"HF_HUB_OFFLINE": "1", "PATH": str(Path(sys.executable).parent)},
+    )
     wall = time.perf_counter() - start
     rows = parse_train_log(proc.stdout + proc.stderr)
-    return {"command": " ".join(args), "wall_s": wall, **{key: [r[key] for r in rows] for key in ("step", "loss", "update_s", "data_s")}}
+    return {
+        "command": " ".join(args),
+        "wall_s": wall,
+        **{key: [r[key] for r in rows] for key in ("step", "loss", "update_s", "data_s")},
+    }
 
 
 def main() -> None:
@@ -41,8 +59,15 @@ def main() -> None:
     args = parser.parse_args()
     bin_dir = Path(sys.executable).parent
     results = {
-        "lerobot-train": run([str(bin_dir / "lerobot-train")], args.steps, args.policy_type, args.work / "lerobot_train"),
-        "in-memory": run([sys.executable, "-m", "lerobot_flowpolicies.study.train"], args.steps, args.policy_type, args.work / "in_memory"),
+        "lerobot-train": run(
+            [str(bin_dir / "lerobot-train")], args.steps, args.policy_type, args.work / "lerobot_train"
+        ),
+        "in-memory": run(
+            [sys.executable, "-m", "lerobot_flowpolicies.study.train"],
+            args.steps,
+            args.policy_type,
+            args.work / "in_memory",
+        ),
     }
     a, b = results["lerobot-train"]["loss"], results["in-memory"]["loss"]
     results["max_abs_loss_difference"] = max(abs(x - y) for x, y in zip(a, b, strict=True))
@@ -55,13 +80,25 @@ def main() -> None:
     for name, style in (("lerobot-train", "-"), ("in-memory", "--")):
         r = results[name]
         ax.plot(r["step"], r["loss"], style, label=f"{name}: {r['mean_step_s']:.3f} s/step")
-    ax.set(xlabel="step", ylabel="training loss (mean of 10 steps)", yscale="log",
-           title=f"{args.policy_type}, batch 64, seed 1000: max |diff| {results['max_abs_loss_difference']:.2g}")
+    ax.set(
+        xlabel="step",
+        ylabel="training loss (mean of 10 steps)",
+        yscale="log",
+        title=f"{args.policy_type}, batch 64, seed 1000: max |diff| {results['max_abs_loss_difference']:.2g}",
+    )
     ax.legend()
     fig.tight_layout()
     fig.savefig(REPO / "report/figures/in_memory_check.png", dpi=110)
-    print(json.dumps({k: v for k, v in results.items() if not isinstance(v, dict)} | {
-        n: {"wall_s": results[n]["wall_s"], "mean_step_s": results[n]["mean_step_s"]} for n in ("lerobot-train", "in-memory")}, indent=1))
+    print(
+        json.dumps(
+            {k: v for k, v in results.items() if not isinstance(v, dict)}
+            | {
+                n: {"wall_s": results[n]["wall_s"], "mean_step_s": results[n]["mean_step_s"]}
+                for n in ("lerobot-train", "in-memory")
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ as soon as it exists, and committed with --git-commit. Whatever exists is skippe
 import argparse
 import json
 import shutil
+import statistics
 import subprocess
 import sys
 import time
@@ -33,13 +34,20 @@ TRAININGS = {
     "diffusion": ["--policy.type=diffusion"],
     "regression_unet": ["--policy.type=regression_unet"],
     "flow_unet": ["--policy.type=flow_unet"],
-    "flow_unet_reflow": ["--policy.type=flow_unet", "--policy.reflow_teacher_path={teacher}", "--policy.num_inference_steps=1"],
+    "flow_unet_reflow": [
+        "--policy.type=flow_unet",
+        "--policy.reflow_teacher_path={teacher}",
+        "--policy.num_inference_steps=1",
+    ],
     "meanflow_unet": ["--policy.type=meanflow_unet"],
 }
 # evaluated setting -> (training run, extra lerobot-eval flags)
 SETTINGS = {
     "diffusion_ddpm100": ("diffusion", ["--policy.num_inference_steps=100"]),
-    "diffusion_ddim10": ("diffusion", ["--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10"]),
+    "diffusion_ddim10": (
+        "diffusion",
+        ["--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10"],
+    ),
     "regression_unet": ("regression_unet", []),
     "flow_unet_k1": ("flow_unet", ["--policy.num_inference_steps=1"]),
     "flow_unet_k2": ("flow_unet", ["--policy.num_inference_steps=2"]),
@@ -69,13 +77,29 @@ def train(run: str, steps: int, save_freq: int, git_commit: bool) -> None:
     extra = [f.format(teacher=checkpoint("flow_unet", steps)) for f in TRAININGS[run]]
     last = out / "checkpoints" / "last"
     if last.is_dir():
-        cmd = [sys.executable, "-m", "lerobot_flowpolicies.study.train", "--resume=true",
-               f"--config_path={last / 'pretrained_model' / 'train_config.json'}"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "lerobot_flowpolicies.study.train",
+            "--resume=true",
+            f"--config_path={last / 'pretrained_model' / 'train_config.json'}",
+        ]
     else:
         shutil.rmtree(out, ignore_errors=True)
-        cmd = [sys.executable, "-m", "lerobot_flowpolicies.study.train", f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
-               *extra, f"--steps={steps}", f"--save_freq={save_freq}", "--seed=1000", f"--output_dir={out}"]
-    start_step = int(json.loads((last / "training_state" / "training_step.json").read_text())["step"]) if last.is_dir() else 0
+        cmd = [
+            sys.executable,
+            "-m",
+            "lerobot_flowpolicies.study.train",
+            f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
+            *extra,
+            f"--steps={steps}",
+            f"--save_freq={save_freq}",
+            "--seed=1000",
+            f"--output_dir={out}",
+        ]
+    start_step = (
+        int(json.loads((last / "training_state" / "training_step.json").read_text())["step"]) if last.is_dir() else 0
+    )
     print(f"[study] training {run} from step {start_step}: {' '.join(cmd)}", flush=True)
     start = time.perf_counter()
     WORK.mkdir(parents=True, exist_ok=True)
@@ -85,12 +109,23 @@ def train(run: str, steps: int, save_freq: int, git_commit: bool) -> None:
     info_path = RESULTS / f"train_{run}.json"
     info = json.loads(info_path.read_text()) if info_path.exists() else {"run": run, "segments": []}
     logged = [r for r in parse_train_log((WORK / f"{run}.log").read_text()) if r["step"] > start_step]
-    info["segments"].append({"from_step": start_step, "to_step": steps, "wall_s": wall, "command": " ".join(cmd),
-                             "logged_step_s": sum(r["update_s"] + r["data_s"] for r in logged) / max(len(logged), 1),
-                             "git_revision": git_revision(), "machine": "2 CPU cores (no GPU)"})
+    info["segments"].append(
+        {
+            "from_step": start_step,
+            "to_step": steps,
+            "wall_s": wall,
+            "command": " ".join(cmd),
+            # median over log intervals: robust to an interval that held a pause (SIGSTOP)
+            "logged_step_s": statistics.median(r["update_s"] + r["data_s"] for r in logged),
+            "git_revision": git_revision(),
+            "machine": "2 CPU cores (no GPU)",
+        }
+    )
     info["wall_s"] = sum(s["wall_s"] for s in info["segments"])
     info["steps_per_s"] = steps / info["wall_s"]
-    info["logged_steps_per_s"] = 1 / (sum(s["logged_step_s"] * (s["to_step"] - s["from_step"]) for s in info["segments"]) / steps)
+    info["logged_steps_per_s"] = 1 / (
+        sum(s["logged_step_s"] * (s["to_step"] - s["from_step"]) for s in info["segments"]) / steps
+    )
     info["train_log"] = parse_train_log((WORK / f"{run}.log").read_text())
     RESULTS.mkdir(parents=True, exist_ok=True)
     info_path.write_text(json.dumps(info, indent=1))
@@ -105,20 +140,48 @@ def evaluate(setting: str, step: int, n_episodes: int, final: bool, git_commit: 
         return
     out = WORK / "eval" / setting / f"{step:06d}"
     shutil.rmtree(out, ignore_errors=True)
-    cmd = [str(BIN / "lerobot-eval"), f"--policy.path={checkpoint(run, step)}", *flags, "--env.type=pusht",
-           "--env.obs_type=environment_state_agent_pos", "--env.episode_length=300", f"--eval.n_episodes={n_episodes}",
-           "--eval.batch_size=50", "--eval.use_async_envs=false", f"--seed={EVAL_SEED}", f"--output_dir={out}"]
+    cmd = [
+        str(BIN / "lerobot-eval"),
+        f"--policy.path={checkpoint(run, step)}",
+        *flags,
+        "--env.type=pusht",
+        "--env.obs_type=environment_state_agent_pos",
+        "--env.episode_length=300",
+        f"--eval.n_episodes={n_episodes}",
+        "--eval.batch_size=50",
+        "--eval.use_async_envs=false",
+        f"--seed={EVAL_SEED}",
+        f"--output_dir={out}",
+    ]
     print(f"[study] evaluating {setting} at step {step} on {n_episodes} episodes", flush=True)
     start = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, cwd=REPO, env={"HF_HUB_OFFLINE": "1", "SDL_VIDEODRIVER": "dummy", "PATH": str(BIN)})
+    subprocess.run(
+        cmd,
+        check=True,
+        capture_output=True,
+        cwd=REPO,
+        env={"HF_HUB_OFFLINE": "1", "SDL_VIDEODRIVER": "dummy", "PATH": str(BIN)},
+    )
     wall = time.perf_counter() - start
     info = json.loads((out / "eval_info.json").read_text())
     metrics = info["per_task"][0]["metrics"]
-    result = {"setting": setting, "training_run": run, "step": step, "n_episodes": n_episodes, "env_seeds": [EVAL_SEED, EVAL_SEED + n_episodes - 1],
-              "successes": metrics["successes"], "max_rewards": metrics["max_rewards"], "sum_rewards": metrics["sum_rewards"],
-              "pc_success": info["overall"]["pc_success"], "avg_max_reward": info["overall"]["avg_max_reward"],
-              "eval_wall_s": wall, "command": " ".join(cmd), "git_revision": git_revision(), "machine": "2 CPU cores (no GPU)",
-              "gifs": []}
+    result = {
+        "setting": setting,
+        "training_run": run,
+        "step": step,
+        "n_episodes": n_episodes,
+        "env_seeds": [EVAL_SEED, EVAL_SEED + n_episodes - 1],
+        "successes": metrics["successes"],
+        "max_rewards": metrics["max_rewards"],
+        "sum_rewards": metrics["sum_rewards"],
+        "pc_success": info["overall"]["pc_success"],
+        "avg_max_reward": info["overall"]["avg_max_reward"],
+        "eval_wall_s": wall,
+        "command": " ".join(cmd),
+        "git_revision": git_revision(),
+        "machine": "2 CPU cores (no GPU)",
+        "gifs": [],
+    }
     if final:  # rollouts of the first two env seeds, the same two for every setting
         GIFS.mkdir(parents=True, exist_ok=True)
         for i, video in enumerate(metrics["video_paths"][:2]):
@@ -128,8 +191,11 @@ def evaluate(setting: str, step: int, n_episodes: int, final: bool, git_commit: 
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=1))
     if git_commit:
-        commit([path, *(REPO / g for g in result["gifs"])], f"Push-T study: {setting} at step {step}: {result['pc_success']:.0f}% success, "
-                       f"avg max reward {result['avg_max_reward']:.3f}")
+        commit(
+            [path, *(REPO / g for g in result["gifs"])],
+            f"Push-T study: {setting} at step {step}: {result['pc_success']:.0f}% success, "
+            f"avg max reward {result['avg_max_reward']:.3f}",
+        )
 
 
 def main() -> None:

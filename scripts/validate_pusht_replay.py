@@ -26,13 +26,23 @@ REPORT = Path(__file__).resolve().parents[1] / "report"
 
 def summarize(rows: list[dict]) -> dict:
     keys = [k for k in rows[0] if k not in ("episode_index", "length")]
-    summary = {k: {"median": float(np.median([r[k] for r in rows])), "mean": float(np.mean([r[k] for r in rows])),
-                   "min": float(np.min([r[k] for r in rows])), "max": float(np.max([r[k] for r in rows]))}
-               for k in keys}
+    summary = {
+        k: {
+            "median": float(np.median([r[k] for r in rows])),
+            "mean": float(np.mean([r[k] for r in rows])),
+            "min": float(np.min([r[k] for r in rows])),
+            "max": float(np.max([r[k] for r in rows])),
+        }
+        for k in keys
+    }
     summary["episodes"] = len(rows)
-    summary["angle_first_better_images"] = int(sum(r["image_error_angle_first"] < r["image_error_position_first"] for r in rows))
+    summary["angle_first_better_images"] = int(
+        sum(r["image_error_angle_first"] < r["image_error_position_first"] for r in rows)
+    )
     for threshold in (0.9, 0.95):
-        summary[f"recorded_max_coverage_above_{threshold}"] = int(sum(r["recorded_max_coverage"] > threshold for r in rows))
+        summary[f"recorded_max_coverage_above_{threshold}"] = int(
+            sum(r["recorded_max_coverage"] > threshold for r in rows)
+        )
         summary[f"replay_max_coverage_above_{threshold}"] = int(sum(r["replay_max_coverage"] > threshold for r in rows))
     return summary
 
@@ -71,12 +81,16 @@ def main() -> None:
     rows = []
     for ep in tqdm(range(n), desc="replaying episodes", unit="ep"):
         s, e = starts[ep], ends[ep]
-        rows.append(check_episode(env, ep, data["state"][s:e], data["action"][s:e], np.asarray(data["img"][s:e])).to_dict())
+        rows.append(
+            check_episode(env, ep, data["state"][s:e], data["action"][s:e], np.asarray(data["img"][s:e])).to_dict()
+        )
     summary = summarize(rows)
 
     (args.out / "results").mkdir(parents=True, exist_ok=True)
     (args.out / "figures").mkdir(parents=True, exist_ok=True)
-    (args.out / "results" / "pusht_replay.json").write_text(json.dumps({"summary": summary, "episodes": rows}, indent=1))
+    (args.out / "results" / "pusht_replay.json").write_text(
+        json.dumps({"summary": summary, "episodes": rows}, indent=1)
+    )
     overlay_figure(data, int(starts[min(1, n - 1)]) + 40, args.out / "figures" / "pusht_replay_overlay.png")
 
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))

@@ -3,9 +3,9 @@
 import torch
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.policies.factory import get_policy_class
 
 import lerobot_flowpolicies  # noqa: F401  (registers the policy types)
-from lerobot.policies.factory import get_policy_class
 
 HORIZON, N_OBS = 8, 2
 FEATURES = {

@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from safetensors import safe_open
 from conftest import REPO, TINY_REPO_ID
+from safetensors import safe_open
 
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "SDL_VIDEODRIVER": "dummy", "OMP_NUM_THREADS": "2"}
@@ -86,11 +86,18 @@ def test_train_then_eval(policy_type, eval_flags, tiny_pusht, tmp_path):
 def test_reflow_trains_from_a_flow_checkpoint_and_evaluates(tiny_pusht, tmp_path):
     teacher = train_tiny("flow_unet", tiny_pusht.root, tmp_path / "teacher")
     student = train_tiny(
-        "flow_unet", tiny_pusht.root, tmp_path / "student",
-        f"--policy.reflow_teacher_path={teacher}", "--policy.reflow_teacher_steps=2", "--policy.num_inference_steps=1",
+        "flow_unet",
+        tiny_pusht.root,
+        tmp_path / "student",
+        f"--policy.reflow_teacher_path={teacher}",
+        "--policy.reflow_teacher_steps=2",
+        "--policy.num_inference_steps=1",
     )
     # the teacher is not part of the student's checkpoint: both hold the same tensors
-    with safe_open(student / "model.safetensors", "pt") as s, safe_open(teacher / "model.safetensors", "pt") as t:
+    with (
+        safe_open(student / "model.safetensors", "pt") as s,
+        safe_open(teacher / "model.safetensors", "pt") as t,
+    ):
         assert set(s.keys()) == set(t.keys())
     overall = eval_one_episode(student, tmp_path / "eval")
     assert overall["n_episodes"] == 1

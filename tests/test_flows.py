@@ -75,8 +75,11 @@ def test_ot_pairing_is_a_permutation_that_lowers_cost():
     random_cost = (x0 - x1).pow(2).sum(1).mean()
     assert ot_cost < random_cost
     # equals POT's exact optimal cost
-    exact = ot.emd2(torch.full((64,), 1 / 64, dtype=torch.float64), torch.full((64,), 1 / 64, dtype=torch.float64),
-                    ot.dist(x0.double(), x1.double()))
+    exact = ot.emd2(
+        torch.full((64,), 1 / 64, dtype=torch.float64),
+        torch.full((64,), 1 / 64, dtype=torch.float64),
+        ot.dist(x0.double(), x1.double()),
+    )
     assert float(ot_cost) == pytest.approx(float(exact), rel=1e-5)
 
 
@@ -91,7 +94,7 @@ def test_couple_reorders_noise_only():
 
 def test_time_samplers():
     t = sample_time(10_000, "uniform")
-    assert 0 <= float(t.min()) and float(t.max()) <= 1 and abs(float(t.mean()) - 0.5) < 0.02
+    assert float(t.min()) >= 0 and float(t.max()) <= 1 and abs(float(t.mean()) - 0.5) < 0.02
     t = sample_time(10_000, "logit_normal", logit_normal_mean=1.0)
     assert float(t.median()) == pytest.approx(1 / (1 + math.exp(-1.0)), abs=0.02)
     t, t_end = sample_meanflow_times(10_000, equal_fraction=0.75)
@@ -109,8 +112,14 @@ def _toy_average_velocity():
 def test_meanflow_jvp_matches_finite_differences():
     u_fn, _ = _toy_average_velocity()
     g = torch.Generator().manual_seed(0)
-    z, v = torch.randn(8, 2, generator=g, dtype=torch.float64), torch.randn(8, 2, generator=g, dtype=torch.float64)
-    t, t_end = torch.rand(8, generator=g, dtype=torch.float64) * 0.5, torch.full((8,), 0.9, dtype=torch.float64)
+    z, v = (
+        torch.randn(8, 2, generator=g, dtype=torch.float64),
+        torch.randn(8, 2, generator=g, dtype=torch.float64),
+    )
+    t, t_end = (
+        torch.rand(8, generator=g, dtype=torch.float64) * 0.5,
+        torch.full((8,), 0.9, dtype=torch.float64),
+    )
     u, u_target = meanflow_target(u_fn, z, t, t_end, v)
     h = 1e-6  # d/dt u(z + h v, t + h, t_end), a central difference along the path
     du_dt = (u_fn(z + h * v, t + h, t_end) - u_fn(z - h * v, t - h, t_end)) / (2 * h)

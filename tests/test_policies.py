@@ -106,8 +106,14 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
     batch = {k: v.double() if v.is_floating_point() else v for k, v in fork_batch(4).items()}
     global_cond = model._prepare_global_conditioning(batch)
     g = torch.Generator().manual_seed(0)
-    z, v = torch.randn(4, 8, 2, generator=g, dtype=torch.float64), torch.randn(4, 8, 2, generator=g, dtype=torch.float64)
-    t, t_end = torch.tensor([0.1, 0.3, 0.5, 0.2], dtype=torch.float64), torch.tensor([0.4, 0.9, 0.5, 1.0], dtype=torch.float64)
+    z, v = (
+        torch.randn(4, 8, 2, generator=g, dtype=torch.float64),
+        torch.randn(4, 8, 2, generator=g, dtype=torch.float64),
+    )
+    t, t_end = (
+        torch.tensor([0.1, 0.3, 0.5, 0.2], dtype=torch.float64),
+        torch.tensor([0.4, 0.9, 0.5, 1.0], dtype=torch.float64),
+    )
     u_fn = lambda z_, t_, e_: model.average_velocity(z_, t_, e_, global_cond)  # noqa: E731
     _, du_dt = torch.func.jvp(u_fn, (z, t, t_end), (v, torch.ones_like(t), torch.zeros_like(t_end)))
     h = 1e-5
@@ -146,8 +152,13 @@ def test_reflow_student_learns_the_teachers_straight_paths(tmp_path):
     teacher = tiny_policy("flow_unet", num_inference_steps=10)
     train(teacher, 400)
     teacher.save_pretrained(tmp_path / "teacher")
-    student = tiny_policy("flow_unet", seed=1, num_inference_steps=1, reflow_teacher_path=str(tmp_path / "teacher"),
-                          reflow_teacher_steps=10)
+    student = tiny_policy(
+        "flow_unet",
+        seed=1,
+        num_inference_steps=1,
+        reflow_teacher_path=str(tmp_path / "teacher"),
+        reflow_teacher_steps=10,
+    )
     train(student, 300)
     assert not any(name.startswith("_reflow") for name, _ in student.named_modules())
     assert all(not k.startswith("_reflow") for k in student.state_dict())
@@ -163,7 +174,9 @@ def test_reflow_student_learns_the_teachers_straight_paths(tmp_path):
     student_one, teacher_one = sample_chunks(student, 128, seed=3), sample_chunks(teacher, 128, seed=3)
     err_student = (student_one - target).pow(2).mean(dim=(1, 2)).sqrt().median()
     err_teacher = (teacher_one - target).pow(2).mean(dim=(1, 2)).sqrt().median()
-    print(f"median RMS to the teacher's 10-step map: student 1 step {err_student:.3f}, teacher 1 step {err_teacher:.3f}")
+    print(
+        f"median RMS to the teacher's 10-step map: student 1 step {err_student:.3f}, teacher 1 step {err_teacher:.3f}"
+    )
     assert err_student < 0.35 * err_teacher
     assert float(branch_distances(student_one)[0].mean()) < 0.6 * float(branch_distances(teacher_one)[0].mean())
 

@@ -31,7 +31,9 @@ def test_keypoints_equal_what_gym_pusht_shows_the_policy(tiny_pusht, pusht_zarr)
     for idx in (0, 57, 200, tiny_pusht.num_frames - 1):
         place_state(env, data["state"][idx])
         obs = env.get_obs()
-        np.testing.assert_allclose(tiny_pusht[idx]["observation.environment_state"].numpy(), obs["environment_state"], rtol=1e-6)
+        np.testing.assert_allclose(
+            tiny_pusht[idx]["observation.environment_state"].numpy(), obs["environment_state"], rtol=1e-6
+        )
         np.testing.assert_allclose(obs["agent_pos"], data["state"][idx, :2])
         np.testing.assert_allclose(env.block.position, data["state"][idx, 2:4], atol=1e-9)
     # gym-pusht's own reset_to_state places the block elsewhere (position before angle, then physics):

@@ -71,10 +71,24 @@ def test_meanflow_jvp_on_the_toy_mlp_matches_finite_differences():
 def test_run_quick_writes_every_figure_and_the_table(tmp_path):
     target = tmp_path / "target.npy"
     np.save(target, pentagon_clusters(n=60, seed=1))
-    results = run.main(["--quick", "--target", str(target), "--figures", str(tmp_path / "fig"), "--results", str(tmp_path / "res")])
+    results = run.main(
+        [
+            "--quick",
+            "--target",
+            str(target),
+            "--figures",
+            str(tmp_path / "fig"),
+            "--results",
+            str(tmp_path / "res"),
+        ]
+    )
     methods = ("fm", "ot_minibatch", "ot_global", "reflow", "meanflow")
     expected = {f"{m}_{k}_steps.png" for m in methods for k in (1, 1000)} | {
-        "ours_1_steps.png", "ours_map_grid.png", "w2_vs_nfe.png", "minibatch_ot_study.png"}
+        "ours_1_steps.png",
+        "ours_map_grid.png",
+        "w2_vs_nfe.png",
+        "minibatch_ot_study.png",
+    }
     assert expected <= {p.name for p in (tmp_path / "fig").iterdir()}
     table = json.loads((tmp_path / "res" / "toy_flows.json").read_text())["table"]
     assert {r["method"] for r in table} == set(methods) | {"ours"}

@@ -10,7 +10,15 @@ import torch.nn.functional as F  # noqa: N812
 from torch import Tensor
 from tqdm import tqdm
 
-from lerobot_flowpolicies.flows import euler, linear_path, meanflow_loss, meanflow_sample, meanflow_target, sample_meanflow_times, sample_time
+from lerobot_flowpolicies.flows import (
+    euler,
+    linear_path,
+    meanflow_loss,
+    meanflow_sample,
+    meanflow_target,
+    sample_meanflow_times,
+    sample_time,
+)
 from toy_flows.data import ToyData
 from toy_flows.model import MLP
 from toy_flows.optimal_transport import sample_plan
@@ -29,7 +37,9 @@ class TrainConfig:
 
 def independent_pairs(data: ToyData) -> PairSampler:
     def sample(b, g):
-        return data.x0[torch.randint(len(data.x0), (b,), generator=g)], data.x1[torch.randint(len(data.x1), (b,), generator=g)]
+        return data.x0[torch.randint(len(data.x0), (b,), generator=g)], data.x1[
+            torch.randint(len(data.x1), (b,), generator=g)
+        ]
 
     return sample
 
@@ -87,7 +97,11 @@ def train_flow_matching(model: MLP, pairs: PairSampler, cfg: TrainConfig, desc: 
 
 
 def train_meanflow(
-    model: MLP, pairs: PairSampler, cfg: TrainConfig, equal_fraction: float = 0.75, adaptive_weight_power: float = 1.0
+    model: MLP,
+    pairs: PairSampler,
+    cfg: TrainConfig,
+    equal_fraction: float = 0.75,
+    adaptive_weight_power: float = 1.0,
 ) -> float:
     """Algorithm 3 (MeanFlow): u(z, t, t_end) against v + (t_end - t) du/dt from a jvp, squared error."""
 

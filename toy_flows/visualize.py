@@ -10,8 +10,15 @@ import torch
 from torch import Tensor
 
 
-def plot(source: Tensor, target: Tensor, generated: Tensor, trajectories: Tensor | None, title: str, path: Path,
-         n_trajectories: int = 150) -> None:
+def plot(
+    source: Tensor,
+    target: Tensor,
+    generated: Tensor,
+    trajectories: Tensor | None,
+    title: str,
+    path: Path,
+    n_trajectories: int = 150,
+) -> None:
     """Source, target and generated points side by side, with a subset of trajectories (K+1, N, 2)."""
     fig, axes = plt.subplots(1, 3, figsize=(12, 4.2), sharex=True, sharey=True)
     axes[0].scatter(*source.T, s=2, c="tab:gray", alpha=0.5)
@@ -40,8 +47,13 @@ def plot_w2_vs_nfe(curves: dict[str, list[tuple[int, float]]], floor: float, pat
         nfe, w2 = zip(*points, strict=True)
         ax.plot(nfe, w2, marker="o", ms=4, label=name, ls="-" if len(nfe) > 1 else "none")
     ax.axhline(floor, color="k", ls="--", lw=1, label="floor: perfect sampler, finite sample")
-    ax.set(xscale="log", yscale="log", xlabel="NFE (network calls per sample)", ylabel="W2 to the target points",
-           title="W2 vs sampling steps (fixed x0)")
+    ax.set(
+        xscale="log",
+        yscale="log",
+        xlabel="NFE (network calls per sample)",
+        ylabel="W2 to the target points",
+        title="W2 vs sampling steps (fixed x0)",
+    )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -59,8 +71,18 @@ def plot_minibatch_study(rows: list[dict], path: Path) -> None:
     ax = axes[1]
     trained = [r for r in rows if r.get("w2_1_step") is not None]
     ax.plot([r["batch_size"] for r in trained], [r["w2_1_step"] for r in trained], marker="o", label="1 step")
-    ax.plot([r["batch_size"] for r in trained], [r["w2_1000_steps"] for r in trained], marker="s", label="1000 steps")
-    ax.set(xscale="log", xlabel="OT batch size of the training coupling", ylabel="W2", title="flow trained on that coupling")
+    ax.plot(
+        [r["batch_size"] for r in trained],
+        [r["w2_1000_steps"] for r in trained],
+        marker="s",
+        label="1000 steps",
+    )
+    ax.set(
+        xscale="log",
+        xlabel="OT batch size of the training coupling",
+        ylabel="W2",
+        title="flow trained on that coupling",
+    )
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -70,7 +92,10 @@ def plot_minibatch_study(rows: list[dict], path: Path) -> None:
 def plot_map_grid(noise_grid: Tensor, mapped: Tensor, target: Tensor, path: Path) -> None:
     """How a one-step map moves a regular grid of noise (G, G, 2): lines stay connected if it is a smooth map."""
     fig, axes = plt.subplots(1, 2, figsize=(9, 4.3))
-    for ax, grid, title in ((axes[0], noise_grid, "noise grid"), (axes[1], mapped, "its image under our one-step map")):
+    for ax, grid, title in (
+        (axes[0], noise_grid, "noise grid"),
+        (axes[1], mapped, "its image under our one-step map"),
+    ):
         g = grid.numpy()
         ax.plot(g[:, :, 0], g[:, :, 1], c="tab:blue", lw=0.4)
         ax.plot(g[:, :, 0].T, g[:, :, 1].T, c="tab:blue", lw=0.4)
@@ -87,4 +112,3 @@ def grid(lim: float = 2.5, n: int = 41) -> Tensor:
     """(n, n, 2) a regular grid of points over [-lim, lim]^2."""
     ticks = torch.linspace(-lim, lim, n)
     return torch.stack(torch.meshgrid(ticks, ticks, indexing="xy"), dim=-1)
-

@@ -103,9 +103,6 @@ class UnetChunkPolicy(DiffusionPolicy):
         if config is None:
             config = PreTrainedConfig.from_pretrained(pretrained_name_or_path, **kwargs)
         if not isinstance(config, cls.config_class):
-            raise TypeError(
-                f"{pretrained_name_or_path} holds a '{config.type}' policy, not a '{cls.name}' policy"
-            )
+            raise TypeError(f"{pretrained_name_or_path} holds a '{config.type}' policy, not a '{cls.name}' policy")
         kwargs.setdefault("strict", True)
         return super().from_pretrained(pretrained_name_or_path, config=config, **kwargs)
-

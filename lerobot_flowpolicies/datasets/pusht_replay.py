@@ -96,8 +96,7 @@ def check_episode(
 ) -> EpisodeCheck:
     frames = np.linspace(0, len(states) - 1, min(n_image_frames, len(states))).round().astype(int)
     errors = {
-        order: float(np.mean([image_error(env, states[i], images[i], order) for i in frames]))
-        for order in ORDERS
+        order: float(np.mean([image_error(env, states[i], images[i], order) for i in frames])) for order in ORDERS
     }
 
     recorded_cov = []

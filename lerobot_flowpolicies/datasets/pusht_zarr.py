@@ -40,7 +40,11 @@ def load_pusht_zarr(path: str | Path) -> dict[str, np.ndarray]:
         root = zarr.open_group(str(path), mode="r")
         arrays = {key: root["data"][key] for key in ("img", "state", "action")}
         episode_ends = np.asarray(root["meta"]["episode_ends"][:], dtype=np.int64)
-    except (KeyError, ValueError, OSError) as e:  # zarr raises these for a missing group/array or bad metadata
+    except (
+        KeyError,
+        ValueError,
+        OSError,
+    ) as e:  # zarr raises these for a missing group/array or bad metadata
         raise PushTZarrError(
             f"{path} is not a Diffusion Policy Push-T zarr (need data/img, data/state, data/action, "
             f"meta/episode_ends): {e}"
@@ -99,7 +103,12 @@ def convert(
     partial = root.with_name(f".{root.name}.incomplete")
     shutil.rmtree(partial, ignore_errors=True)
     dataset = LeRobotDataset.create(
-        repo_id, PUSHT_FPS, pusht_features(with_images), root=partial, robot_type="2d pointer", use_videos=False
+        repo_id,
+        PUSHT_FPS,
+        pusht_features(with_images),
+        root=partial,
+        robot_type="2d pointer",
+        use_videos=False,
     )
     env = make_pusht_env()
     try:
@@ -136,7 +145,11 @@ def convert(
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--zarr", required=True, help="path to pusht_cchi_v7_replay.zarr")
-    parser.add_argument("--repo-id", default=None, help=f"default {DEFAULT_REPO_ID} ({DEFAULT_KEYPOINTS_REPO_ID} with --no-images)")
+    parser.add_argument(
+        "--repo-id",
+        default=None,
+        help=f"default {DEFAULT_REPO_ID} ({DEFAULT_KEYPOINTS_REPO_ID} with --no-images)",
+    )
     parser.add_argument("--root", default=None, help="output directory (default: $HF_LEROBOT_HOME/<repo-id>)")
     parser.add_argument("--no-images", action="store_true", help="skip observation.image (fast keypoint-only dataset)")
     parser.add_argument("--max-episodes", type=int, default=None, help="convert only the first N episodes")

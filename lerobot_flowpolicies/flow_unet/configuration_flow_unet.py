@@ -8,7 +8,13 @@ from lerobot_flowpolicies.common.configuration_unet_policy import UnetPolicyConf
 from lerobot_flowpolicies.flows import COUPLINGS, TIME_DISTRIBUTIONS
 
 # The teacher's fields that must equal the student's for its actions to be valid training targets.
-REFLOW_MATCHING_FIELDS = ("horizon", "n_obs_steps", "input_features", "output_features", "normalization_mapping")
+REFLOW_MATCHING_FIELDS = (
+    "horizon",
+    "n_obs_steps",
+    "input_features",
+    "output_features",
+    "normalization_mapping",
+)
 
 
 @PreTrainedConfig.register_subclass("flow_unet")
@@ -45,7 +51,9 @@ class FlowUnetConfig(UnetPolicyConfig):
         if self.coupling not in COUPLINGS:
             raise ValueError(f"Unknown coupling {self.coupling!r}; choose one of {COUPLINGS}")
         if self.time_distribution not in TIME_DISTRIBUTIONS:
-            raise ValueError(f"Unknown time_distribution {self.time_distribution!r}; choose one of {TIME_DISTRIBUTIONS}")
+            raise ValueError(
+                f"Unknown time_distribution {self.time_distribution!r}; choose one of {TIME_DISTRIBUTIONS}"
+            )
         if self.reflow_teacher_path is not None:
             self._check_reflow_teacher()
 

@@ -57,8 +57,10 @@ class FlowUnetModel(UnetChunkModel):
             teacher = FlowUnetPolicy.from_pretrained(self.config.reflow_teacher_path)
             for name in REFLOW_MATCHING_FIELDS:
                 if getattr(teacher.config, name) != getattr(self.config, name):
-                    raise ValueError(f"Reflow teacher and student differ in {name}: {getattr(teacher.config, name)} "
-                                     f"vs {getattr(self.config, name)}")
+                    raise ValueError(
+                        f"Reflow teacher and student differ in {name}: {getattr(teacher.config, name)} "
+                        f"vs {getattr(self.config, name)}"
+                    )
             teacher.requires_grad_(False)
             self.__dict__["_reflow_teacher"] = teacher
         return teacher.to(device).eval()

@@ -40,7 +40,11 @@ def meanflow_target(
 
 
 def meanflow_loss(
-    u: Tensor, u_target: Tensor, adaptive_weight_power: float = 0.0, eps: float = 1e-3, mask: Tensor | None = None
+    u: Tensor,
+    u_target: Tensor,
+    adaptive_weight_power: float = 0.0,
+    eps: float = 1e-3,
+    mask: Tensor | None = None,
 ) -> Tensor:
     """Squared error per sample (mean over its elements), optionally with MeanFlow's adaptive weight.
 

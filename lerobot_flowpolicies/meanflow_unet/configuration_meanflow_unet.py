@@ -36,7 +36,9 @@ class MeanflowUnetConfig(UnetPolicyConfig):
         if self.num_inference_steps is None:
             raise ValueError("num_inference_steps must be set (MeanFlow steps per action chunk)")
         if self.time_distribution not in TIME_DISTRIBUTIONS:
-            raise ValueError(f"Unknown time_distribution {self.time_distribution!r}; choose one of {TIME_DISTRIBUTIONS}")
+            raise ValueError(
+                f"Unknown time_distribution {self.time_distribution!r}; choose one of {TIME_DISTRIBUTIONS}"
+            )
         if not 0.0 <= self.equal_time_fraction <= 1.0:
             raise ValueError(f"equal_time_fraction must be in [0, 1], got {self.equal_time_fraction}")
         if self.adaptive_weight_power < 0:

@@ -18,7 +18,13 @@ from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkModel, UnetChunkPolicy
-from lerobot_flowpolicies.flows import linear_path, meanflow_loss, meanflow_sample, meanflow_target, sample_meanflow_times
+from lerobot_flowpolicies.flows import (
+    linear_path,
+    meanflow_loss,
+    meanflow_sample,
+    meanflow_target,
+    sample_meanflow_times,
+)
 from lerobot_flowpolicies.meanflow_unet.configuration_meanflow_unet import MeanflowUnetConfig
 
 

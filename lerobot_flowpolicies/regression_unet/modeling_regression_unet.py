@@ -29,4 +29,3 @@ class RegressionUnetPolicy(UnetChunkPolicy):
     config_class = RegressionUnetConfig
     name = "regression_unet"
     model_class = RegressionUnetModel
-

@@ -14,7 +14,6 @@ from lerobot.datasets.factory import make_train_eval_datasets
 
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
 
-
 _LOG_LINE = re.compile(r"step:(\S+) .*?loss:(\S+) .*?updt_s:(\S+) data_s:(\S+)")
 
 
@@ -25,8 +24,10 @@ def parse_train_log(text: str) -> list[dict]:
     def step(s: str) -> int:
         return round(float(s.rstrip("K")) * (1000 if s.endswith("K") else 1))
 
-    return [{"step": step(s), "loss": float(loss), "update_s": float(u), "data_s": float(d)}
-            for s, loss, u, d in _LOG_LINE.findall(text)]
+    return [
+        {"step": step(s), "loss": float(loss), "update_s": float(u), "data_s": float(d)}
+        for s, loss, u, d in _LOG_LINE.findall(text)
+    ]
 
 
 def make_in_memory_datasets(cfg):

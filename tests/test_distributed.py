@@ -1,0 +1,151 @@
+"""The multi-process path on 2 CPU processes (accelerate + gloo), and resuming a killed training run."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import REPO, TINY_REPO_ID
+from lerobot.policies.factory import get_policy_class
+from safetensors.torch import load_file
+
+BIN = Path(sys.executable).parent
+ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "SDL_VIDEODRIVER": "dummy"}
+pytestmark = pytest.mark.slow
+
+
+def ddp_train(tiny_pusht, out: Path, policy_type: str, *extra: str) -> dict:
+    cmd = [
+        str(BIN / "accelerate"),
+        "launch",
+        "--config_file",
+        str(REPO / "configs/accelerate/cpu_2proc.yaml"),
+        str(REPO / "tests/ddp_worker.py"),
+        "--dataset-root",
+        str(tiny_pusht.root),
+        "--policy-type",
+        policy_type,
+        "--out",
+        str(out),
+        *extra,
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=300, cwd=REPO)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return json.loads((out / "ddp_report.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def flow_teacher(tiny_pusht, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("teacher")
+    ddp_train(tiny_pusht, out, "flow_unet")
+    return out
+
+
+@pytest.mark.parametrize(
+    "policy_type,reflow",
+    [("regression_unet", False), ("flow_unet", False), ("flow_unet", True), ("meanflow_unet", False)],
+)
+def test_ddp_two_processes_keep_identical_weights(policy_type, reflow, tiny_pusht, tmp_path, request):
+    extra = ("--reflow-teacher", str(request.getfixturevalue("flow_teacher"))) if reflow else ()
+    report = ddp_train(tiny_pusht, tmp_path, policy_type, *extra)
+    assert report["world_size"] == 2 and report["wrapped"] == "DistributedDataParallel"
+    assert report["max_rank_difference"] == 0.0 and report["changed_from_init"] > 0.0
+    assert not report["teacher_wrapped"]
+    # the checkpoint, saved once by the main process, loads in a single process and acts
+    policy = get_policy_class(policy_type).from_pretrained(tmp_path)
+    obs = {"observation.state": torch.zeros(1, 2), "observation.environment_state": torch.zeros(1, 16)}
+    assert policy.select_action(obs).shape == (1, 2)
+
+
+def _train_cmd(policy_type: str, root: Path, out: Path, steps: int, *extra: str) -> list[str]:
+    return [
+        str(BIN / "lerobot-train"),
+        f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
+        f"--policy.type={policy_type}",
+        f"--dataset.repo_id={TINY_REPO_ID}",
+        f"--dataset.root={root}",
+        "--policy.down_dims=[16,32,64]",
+        f"--steps={steps}",
+        "--batch_size=4",
+        "--save_freq=10",
+        "--log_freq=5",
+        f"--output_dir={out}",
+        *extra,
+    ]
+
+
+@pytest.mark.parametrize(
+    "policy_type,reflow",
+    [("regression_unet", False), ("flow_unet", False), ("flow_unet", True), ("meanflow_unet", False)],
+)
+def test_killed_training_resumes_from_its_checkpoint(policy_type, reflow, tiny_pusht, tmp_path, request):
+    extra = (
+        (
+            f"--policy.reflow_teacher_path={request.getfixturevalue('flow_teacher')}",
+            "--policy.reflow_teacher_steps=2",
+        )
+        if reflow
+        else ()
+    )
+    out, steps = tmp_path / "run", 40
+    proc = subprocess.Popen(
+        _train_cmd(policy_type, tiny_pusht.root, out, steps, *extra),
+        env=ENV,
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    first = out / "checkpoints" / "000010"
+    deadline = time.time() + 240
+    while (
+        not (first / "training_state" / "training_step.json").exists()
+        and proc.poll() is None
+        and time.time() < deadline
+    ):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert first.is_dir() and not (out / "checkpoints" / f"{steps:06d}").exists(), "not killed between checkpoints"
+    killed_at = max(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit())
+
+    resume = [
+        str(BIN / "lerobot-train"),
+        "--resume=true",
+        f"--config_path={out / 'checkpoints' / 'last' / 'pretrained_model' / 'train_config.json'}",
+    ]
+    done = subprocess.run(resume, capture_output=True, text=True, env=ENV, timeout=300, cwd=REPO)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    final = out / "checkpoints" / f"{steps:06d}"
+    state = final / "training_state"
+    assert json.loads((state / "training_step.json").read_text())["step"] == steps
+    assert json.loads((state / "scheduler_state.json").read_text())["last_epoch"] == steps
+    optimizer_steps = {
+        float(v) for k, v in load_file(state / "optimizer_state.safetensors").items() if k.endswith(".step")
+    }
+    assert optimizer_steps == {float(steps)}, f"Adam restarted: steps {optimizer_steps} after a kill at {killed_at}"
+    config = json.loads((final / "pretrained_model" / "config.json").read_text())
+    assert config["type"] == policy_type and (config.get("reflow_teacher_path") is not None) == reflow
+
+
+def test_lerobot_train_under_accelerate_on_two_cpu_processes(tiny_pusht, tmp_path):
+    out = tmp_path / "run"
+    cmd = [
+        str(BIN / "accelerate"),
+        "launch",
+        "--config_file",
+        str(REPO / "configs/accelerate/cpu_2proc.yaml"),
+        str(BIN / "lerobot-train"),
+        *_train_cmd("meanflow_unet", tiny_pusht.root, out, 10)[1:],
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=300, cwd=REPO)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "Effective batch size: 4 x 2 = 8" in proc.stdout + proc.stderr
+    policy = get_policy_class("meanflow_unet").from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
+    obs = {"observation.state": torch.zeros(1, 2), "observation.environment_state": torch.zeros(1, 16)}
+    assert policy.select_action(obs).shape == (1, 2)

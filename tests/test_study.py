@@ -1,0 +1,52 @@
+import pytest
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from policy_helpers import tiny_config
+
+from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
+from lerobot_flowpolicies.study.train import parse_train_log
+
+
+def test_in_memory_windows_equal_lerobot_dataset_items(tiny_pusht):
+    cfg = tiny_config("flow_unet", horizon=16, n_action_steps=8)
+    delta = {
+        k: [i / 10 for i in cfg.observation_delta_indices]
+        for k in ("observation.state", "observation.environment_state")
+    }
+    dataset = LeRobotDataset(
+        tiny_pusht.repo_id,
+        root=tiny_pusht.root,
+        delta_timestamps=delta | {"action": [i / 10 for i in cfg.action_delta_indices]},
+    )
+    windows = InMemoryWindows(dataset)
+    assert len(windows) == len(dataset) and windows.meta is dataset.meta
+    ends = dataset.meta.episodes["dataset_to_index"]
+    for idx in (0, 1, ends[0] - 1, ends[0], ends[0] + 3, len(dataset) - 2, len(dataset) - 1):
+        expected, got = dataset[idx], windows[idx]
+        assert expected.keys() == got.keys()
+        for key, value in expected.items():
+            if isinstance(value, str):
+                assert got[key] == value
+            else:
+                assert got[key].dtype == value.dtype and torch.equal(got[key], value), (idx, key)
+    assert bool(windows[0]["action_is_pad"][0]) and bool(windows[len(dataset) - 1]["action_is_pad"][-1])
+
+
+def test_in_memory_windows_refuse_image_datasets(tmp_path, pusht_zarr):
+    from lerobot_flowpolicies.datasets.pusht_zarr import convert
+
+    with pytest.raises(ValueError, match="holds no images"):
+        InMemoryWindows(convert(pusht_zarr, "flowpolicies/img", tmp_path / "img", with_images=True, max_episodes=1))
+
+
+def test_parse_train_log_reads_lerobot_train_lines():
+    text = (
+        "INFO 2026-12-15 ot_train.py:641 step:200 smpl:13K ep:100 epch:0.50 loss:0.123 grdn:1.5 lr:1.0e-04 "
+        "updt_s:0.130 data_s:0.004 smp/s:480\n"
+        "INFO ot_train.py:641 step:1K smpl:64K ep:500 epch:2.5 loss:0.050 grdn:0.9 lr:9.0e-05 "
+        "updt_s:0.120 data_s:0.003\n"
+    )
+    assert parse_train_log(text) == [
+        {"step": 200, "loss": 0.123, "update_s": 0.130, "data_s": 0.004},
+        {"step": 1000, "loss": 0.050, "update_s": 0.120, "data_s": 0.003},
+    ]
