@@ -1,8 +1,8 @@
-"""Run under `accelerate launch` (2 CPU processes): train a policy a few steps with DDP on rank-specific
+"""Run under torchrun (2 CPU processes): train a policy a few steps with accelerate's DDP on rank-specific
 batches of the tiny Push-T dataset, then check that all ranks hold identical weights and save once.
 
-    accelerate launch --config_file configs/accelerate/cpu_2proc.yaml tests/ddp_worker.py \
-        --dataset-root ROOT --policy-type flow_unet --out DIR [--reflow-teacher PATH]
+    torchrun --nproc_per_node=2 tests/ddp_worker.py --dataset-root ROOT --policy-type flow_unet --out DIR \
+        [--reflow-teacher PATH]
 """
 
 import argparse

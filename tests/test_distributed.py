@@ -1,4 +1,8 @@
-"""The multi-process path on 2 CPU processes (accelerate + gloo), and resuming a killed training run."""
+"""The multi-process path on 2 CPU processes (torchrun + accelerate over gloo), and resuming a killed run.
+
+`accelerate launch` starts several CPU processes only through MPI (`mpirun`), which this machine lacks;
+torchrun sets the same rank variables, from which LeRobot's Accelerator builds the same DDP setup.
+"""
 
 import json
 import os
@@ -16,15 +20,13 @@ from safetensors.torch import load_file
 
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "SDL_VIDEODRIVER": "dummy"}
+TORCHRUN = [str(BIN / "torchrun"), "--standalone", "--nproc_per_node=2"]
 pytestmark = pytest.mark.slow
 
 
 def ddp_train(tiny_pusht, out: Path, policy_type: str, *extra: str) -> dict:
     cmd = [
-        str(BIN / "accelerate"),
-        "launch",
-        "--config_file",
-        str(REPO / "configs/accelerate/cpu_2proc.yaml"),
+        *TORCHRUN,
         str(REPO / "tests/ddp_worker.py"),
         "--dataset-root",
         str(tiny_pusht.root),
@@ -53,7 +55,7 @@ def flow_teacher(tiny_pusht, tmp_path_factory) -> Path:
 def test_ddp_two_processes_keep_identical_weights(policy_type, reflow, tiny_pusht, tmp_path, request):
     extra = ("--reflow-teacher", str(request.getfixturevalue("flow_teacher"))) if reflow else ()
     report = ddp_train(tiny_pusht, tmp_path, policy_type, *extra)
-    assert report["world_size"] == 2 and report["wrapped"] == "DistributedDataParallel"
+    assert report["world_size"] == 2 and report["wrapped"] == "DistributedDataParallel", report
     assert report["max_rank_difference"] == 0.0 and report["changed_from_init"] > 0.0
     assert not report["teacher_wrapped"]
     # the checkpoint, saved once by the main process, loads in a single process and acts
@@ -101,10 +103,10 @@ def test_killed_training_resumes_from_its_checkpoint(policy_type, reflow, tiny_p
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
-    first = out / "checkpoints" / "000010"
+    first, last = out / "checkpoints" / "000010", out / "checkpoints" / "last"
     deadline = time.time() + 240
-    while (
-        not (first / "training_state" / "training_step.json").exists()
+    while (  # LeRobot points `last` at a checkpoint once it is complete
+        not (last / "training_state" / "training_step.json").exists()
         and proc.poll() is None
         and time.time() < deadline
     ):
@@ -126,23 +128,16 @@ def test_killed_training_resumes_from_its_checkpoint(policy_type, reflow, tiny_p
     assert json.loads((state / "training_step.json").read_text())["step"] == steps
     assert json.loads((state / "scheduler_state.json").read_text())["last_epoch"] == steps
     optimizer_steps = {
-        float(v) for k, v in load_file(state / "optimizer_state.safetensors").items() if k.endswith(".step")
+        float(v) for k, v in load_file(state / "optimizer_state.safetensors").items() if k.endswith("/step")
     }
     assert optimizer_steps == {float(steps)}, f"Adam restarted: steps {optimizer_steps} after a kill at {killed_at}"
     config = json.loads((final / "pretrained_model" / "config.json").read_text())
     assert config["type"] == policy_type and (config.get("reflow_teacher_path") is not None) == reflow
 
 
-def test_lerobot_train_under_accelerate_on_two_cpu_processes(tiny_pusht, tmp_path):
+def test_lerobot_train_on_two_cpu_processes(tiny_pusht, tmp_path):
     out = tmp_path / "run"
-    cmd = [
-        str(BIN / "accelerate"),
-        "launch",
-        "--config_file",
-        str(REPO / "configs/accelerate/cpu_2proc.yaml"),
-        str(BIN / "lerobot-train"),
-        *_train_cmd("meanflow_unet", tiny_pusht.root, out, 10)[1:],
-    ]
+    cmd = [*TORCHRUN, *_train_cmd("meanflow_unet", tiny_pusht.root, out, 10)]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=300, cwd=REPO)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "Effective batch size: 4 x 2 = 8" in proc.stdout + proc.stderr

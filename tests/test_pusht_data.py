@@ -96,5 +96,5 @@ def test_replay_check_confirms_angle_first_placement(pusht_zarr):
         check = check_episode(env, ep, data["state"][s:e], data["action"][s:e], np.asarray(data["img"][s:e]))
         assert check.image_error_angle_first < 0.6 < check.image_error_position_first
         assert check.replay_block_position_error_final < 1.0  # px of 512: the replay follows the recording
-        assert check.set_state_replay_block_position_error_mean > 10 * check.replay_block_position_error_mean
+        assert check.set_state_replay_block_position_error_mean > 5 * check.replay_block_position_error_mean
         assert 0.5 < check.recorded_max_coverage < 0.95

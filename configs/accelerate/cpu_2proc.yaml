@@ -1,4 +1,6 @@
 # 2 CPU processes, data-parallel over gloo: the multi-process path, testable without a GPU.
+# `accelerate launch` starts multi-CPU processes through MPI (mpirun must be installed). Without MPI,
+# `torchrun --nproc_per_node=2 $(which lerobot-train) ...` builds the same process group (what the tests use).
 compute_environment: LOCAL_MACHINE
 distributed_type: MULTI_CPU
 num_machines: 1
