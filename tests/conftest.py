@@ -28,3 +28,19 @@ def tiny_pusht(tmp_path_factory, pusht_zarr):
 
     root = tmp_path_factory.mktemp("datasets") / "pusht_tiny"
     return convert(pusht_zarr, TINY_REPO_ID, root, with_images=False, max_episodes=3)
+
+
+def tiny_train_args(policy_type: str, root: Path, out: Path, steps: int, batch_size: int, save_freq: int) -> list[str]:
+    """`lerobot-train` arguments for a tiny run of the keypoint config on the tiny dataset."""
+    return [
+        f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
+        f"--policy.type={policy_type}",
+        f"--dataset.repo_id={TINY_REPO_ID}",
+        f"--dataset.root={root}",
+        "--policy.down_dims=[16,32,64]",
+        f"--steps={steps}",
+        f"--batch_size={batch_size}",
+        f"--save_freq={save_freq}",
+        "--log_freq=2",
+        f"--output_dir={out}",
+    ]

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import REPO, TINY_REPO_ID
+from conftest import REPO, tiny_train_args
 from safetensors import safe_open
 
 BIN = Path(sys.executable).parent
@@ -34,18 +34,7 @@ def test_lerobot_discovers_the_plugin_by_itself():
 
 def train_tiny(policy_type: str, root: Path, out: Path, *extra: str) -> Path:
     run(
-        str(BIN / "lerobot-train"),
-        f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
-        f"--policy.type={policy_type}",
-        f"--dataset.repo_id={TINY_REPO_ID}",
-        f"--dataset.root={root}",
-        "--policy.down_dims=[16,32,64]",
-        "--steps=4",
-        "--batch_size=8",
-        "--save_freq=4",
-        "--log_freq=2",
-        f"--output_dir={out}",
-        *extra,
+        str(BIN / "lerobot-train"), *tiny_train_args(policy_type, root, out, steps=4, batch_size=8, save_freq=4), *extra
     )
     checkpoint = out / "checkpoints" / "last" / "pretrained_model"
     assert json.loads((checkpoint / "config.json").read_text())["type"] == policy_type

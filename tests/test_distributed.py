@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import REPO, TINY_REPO_ID
+from conftest import REPO, tiny_train_args
 from lerobot.policies.factory import get_policy_class
 from safetensors.torch import load_file
 
@@ -67,16 +67,7 @@ def test_ddp_two_processes_keep_identical_weights(policy_type, reflow, tiny_push
 def _train_cmd(policy_type: str, root: Path, out: Path, steps: int, *extra: str) -> list[str]:
     return [
         str(BIN / "lerobot-train"),
-        f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
-        f"--policy.type={policy_type}",
-        f"--dataset.repo_id={TINY_REPO_ID}",
-        f"--dataset.root={root}",
-        "--policy.down_dims=[16,32,64]",
-        f"--steps={steps}",
-        "--batch_size=4",
-        "--save_freq=10",
-        "--log_freq=5",
-        f"--output_dir={out}",
+        *tiny_train_args(policy_type, root, out, steps, batch_size=4, save_freq=10),
         *extra,
     ]
 
@@ -106,9 +97,7 @@ def test_killed_training_resumes_from_its_checkpoint(policy_type, reflow, tiny_p
     first, last = out / "checkpoints" / "000010", out / "checkpoints" / "last"
     deadline = time.time() + 240
     while (  # LeRobot points `last` at a checkpoint once it is complete
-        not (last / "training_state" / "training_step.json").exists()
-        and proc.poll() is None
-        and time.time() < deadline
+        not (last / "training_state" / "training_step.json").exists() and proc.poll() is None and time.time() < deadline
     ):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)

@@ -4,6 +4,8 @@ from dataclasses import dataclass
 
 from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
+from lerobot_flowpolicies.flows import TIME_DISTRIBUTIONS
+
 
 @dataclass
 class UnetPolicyConfig(DiffusionConfig):
@@ -37,3 +39,20 @@ class UnetPolicyConfig(DiffusionConfig):
             )
         if self.num_inference_steps is not None and self.num_inference_steps < 1:
             raise ValueError(f"num_inference_steps must be >= 1, got {self.num_inference_steps}")
+
+
+@dataclass
+class GenerativeUnetConfig(UnetPolicyConfig):
+    """What the sampling policies (flow, MeanFlow) add: a required number of sampling steps (= NFE per
+    chunk, changeable at eval time with `--policy.num_inference_steps=K`) and the training-time law."""
+
+    time_distribution: str = "uniform"
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.num_inference_steps is None:
+            raise ValueError("num_inference_steps must be set (network calls per action chunk)")
+        if self.time_distribution not in TIME_DISTRIBUTIONS:
+            raise ValueError(
+                f"Unknown time_distribution {self.time_distribution!r}; choose one of {TIME_DISTRIBUTIONS}"
+            )

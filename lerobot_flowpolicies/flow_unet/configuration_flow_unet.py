@@ -4,8 +4,8 @@ from pathlib import Path
 
 from lerobot.configs.policies import PreTrainedConfig
 
-from lerobot_flowpolicies.common.configuration_unet_policy import UnetPolicyConfig
-from lerobot_flowpolicies.flows import COUPLINGS, TIME_DISTRIBUTIONS
+from lerobot_flowpolicies.common.configuration_unet_policy import GenerativeUnetConfig
+from lerobot_flowpolicies.flows import COUPLINGS
 
 # The teacher's fields that must equal the student's for its actions to be valid training targets.
 REFLOW_MATCHING_FIELDS = (
@@ -19,7 +19,7 @@ REFLOW_MATCHING_FIELDS = (
 
 @PreTrainedConfig.register_subclass("flow_unet")
 @dataclass
-class FlowUnetConfig(UnetPolicyConfig):
+class FlowUnetConfig(GenerativeUnetConfig):
     """Flow matching (Lipman et al. 2023; Liu et al. 2023) with LeRobot's diffusion UNet.
 
     Args:
@@ -39,21 +39,14 @@ class FlowUnetConfig(UnetPolicyConfig):
     """
 
     num_inference_steps: int | None = 10
-    time_distribution: str = "uniform"
     coupling: str = "independent"
     reflow_teacher_path: str | None = None
     reflow_teacher_steps: int = 10
 
     def __post_init__(self):
         super().__post_init__()
-        if self.num_inference_steps is None:
-            raise ValueError("num_inference_steps must be set (Euler steps per action chunk)")
         if self.coupling not in COUPLINGS:
             raise ValueError(f"Unknown coupling {self.coupling!r}; choose one of {COUPLINGS}")
-        if self.time_distribution not in TIME_DISTRIBUTIONS:
-            raise ValueError(
-                f"Unknown time_distribution {self.time_distribution!r}; choose one of {TIME_DISTRIBUTIONS}"
-            )
         if self.reflow_teacher_path is not None:
             self._check_reflow_teacher()
 

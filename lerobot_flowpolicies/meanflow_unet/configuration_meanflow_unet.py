@@ -2,13 +2,12 @@ from dataclasses import dataclass
 
 from lerobot.configs.policies import PreTrainedConfig
 
-from lerobot_flowpolicies.common.configuration_unet_policy import UnetPolicyConfig
-from lerobot_flowpolicies.flows import TIME_DISTRIBUTIONS
+from lerobot_flowpolicies.common.configuration_unet_policy import GenerativeUnetConfig
 
 
 @PreTrainedConfig.register_subclass("meanflow_unet")
 @dataclass
-class MeanflowUnetConfig(UnetPolicyConfig):
+class MeanflowUnetConfig(GenerativeUnetConfig):
     """MeanFlow (Geng et al. 2025) with LeRobot's diffusion UNet: one-step action chunks.
 
     Args:
@@ -25,7 +24,6 @@ class MeanflowUnetConfig(UnetPolicyConfig):
     """
 
     num_inference_steps: int | None = 1
-    time_distribution: str = "uniform"
     logit_normal_mean: float = 0.4
     logit_normal_std: float = 1.0
     equal_time_fraction: float = 0.75
@@ -33,12 +31,6 @@ class MeanflowUnetConfig(UnetPolicyConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.num_inference_steps is None:
-            raise ValueError("num_inference_steps must be set (MeanFlow steps per action chunk)")
-        if self.time_distribution not in TIME_DISTRIBUTIONS:
-            raise ValueError(
-                f"Unknown time_distribution {self.time_distribution!r}; choose one of {TIME_DISTRIBUTIONS}"
-            )
         if not 0.0 <= self.equal_time_fraction <= 1.0:
             raise ValueError(f"equal_time_fraction must be in [0, 1], got {self.equal_time_fraction}")
         if self.adaptive_weight_power < 0:
