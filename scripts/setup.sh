@@ -36,7 +36,8 @@ fi
 
 # torchcodec is installed by lerobot[dataset] but needs system FFmpeg libraries; where it cannot load,
 # LeRobot prints a long traceback on every import before falling back to pyav. Remove it there.
-if .venv/bin/python -c "import torchcodec" >/dev/null 2>&1 && ! .venv/bin/python -c "import torchcodec.decoders" >/dev/null 2>&1; then
+if .venv/bin/python -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('torchcodec') is None)" \
+  && ! .venv/bin/python -c "import torchcodec" >/dev/null 2>&1; then
   echo "torchcodec cannot load FFmpeg here: uninstalling it, LeRobot decodes video with pyav instead"
   .venv/bin/python -m pip uninstall -y -q torchcodec
 fi
