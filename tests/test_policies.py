@@ -185,3 +185,17 @@ def test_every_policy_type_is_a_lerobot_diffusion_policy_with_our_model():
     for policy_type in POLICY_TYPES:
         cls = get_policy_class(policy_type)
         assert issubclass(cls, UnetChunkPolicy) and cls.name == policy_type
+
+
+def test_padded_actions_are_left_out_of_the_loss_when_asked():
+    # regression's UNet input does not depend on the actions, so garbage there may change nothing
+    policy = tiny_policy("regression_unet", do_mask_loss_for_padding=True)
+    batch = fork_batch(8)
+    batch["action_is_pad"][:, -3:] = True
+    garbage = dict(batch, action=batch["action"].clone())
+    garbage["action"][:, -3:] = 1e3
+    torch.manual_seed(0)
+    loss, _ = policy.forward(batch)
+    torch.manual_seed(0)
+    loss_garbage, _ = policy.forward(garbage)
+    torch.testing.assert_close(loss, loss_garbage)

@@ -49,15 +49,20 @@ class UnetChunkModel(DiffusionModel):
         shape = (batch_size, self.config.horizon, self.config.action_feature.shape[0])
         return torch.randn(shape, dtype=param.dtype, device=param.device, generator=generator)
 
-    def reduce_loss(self, squared_error: Tensor, batch: dict[str, Tensor]) -> Tensor:
-        """Mean of a (B, horizon, action_dim) error, masking copy-padded actions if the config asks to."""
+    def padding_mask(self, batch: dict[str, Tensor]) -> Tensor | None:
+        """(B, horizon, 1): 1 for real actions, 0 for copy-padded ones; None unless the config masks padding."""
         if not self.config.do_mask_loss_for_padding:
-            return squared_error.mean()
-        mask = (~batch["action_is_pad"]).unsqueeze(-1).expand_as(squared_error)
-        return squared_error[mask].mean()
+            return None
+        return (~batch["action_is_pad"]).unsqueeze(-1).float()
 
     def mse(self, prediction: Tensor, target: Tensor, batch: dict[str, Tensor]) -> Tensor:
-        return self.reduce_loss(F.mse_loss(prediction, target, reduction="none"), batch)
+        """Mean squared error over the (B, horizon, action_dim) elements that are not padding."""
+        squared_error = F.mse_loss(prediction, target, reduction="none")
+        mask = self.padding_mask(batch)
+        if mask is None:
+            return squared_error.mean()
+        mask = mask.expand_as(squared_error)
+        return (squared_error * mask).sum() / mask.sum().clamp_min(1)
 
     def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
         raise NotImplementedError

@@ -74,8 +74,7 @@ class MeanflowUnetModel(UnetChunkModel):
         )
         z, v = linear_path(x0, x1, t)
         u, u_target = meanflow_target(lambda z_, t_, e_: self.average_velocity(z_, t_, e_, global_cond), z, t, t_end, v)
-        mask = (~batch["action_is_pad"]).unsqueeze(-1).to(u.dtype) if self.config.do_mask_loss_for_padding else None
-        return meanflow_loss(u, u_target, self.config.adaptive_weight_power, mask=mask)
+        return meanflow_loss(u, u_target, self.config.adaptive_weight_power, mask=self.padding_mask(batch))
 
 
 class MeanflowUnetPolicy(UnetChunkPolicy):
