@@ -25,20 +25,10 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 from torch.utils.data import default_collate
 
 import lerobot_flowpolicies  # noqa: F401
+from lerobot_flowpolicies.study.settings import SETTINGS, TRAININGS
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = json.loads((REPO / "configs/pusht_keypoints_cpu.json").read_text())
-# setting -> (policy type, config overrides)
-SETTINGS = {
-    "diffusion_ddpm100": ("diffusion", {"num_inference_steps": 100}),
-    "diffusion_ddim10": ("diffusion", {"noise_scheduler_type": "DDIM", "num_inference_steps": 10}),
-    "regression_unet": ("regression_unet", {}),
-    "flow_unet_k1": ("flow_unet", {"num_inference_steps": 1}),
-    "flow_unet_k2": ("flow_unet", {"num_inference_steps": 2}),
-    "flow_unet_k10": ("flow_unet", {"num_inference_steps": 10}),
-    "flow_unet_reflow_k1": ("flow_unet", {"num_inference_steps": 1, "reflow_teacher_path": "{teacher}"}),
-    "meanflow_unet_k1": ("meanflow_unet", {"num_inference_steps": 1}),
-}
 
 
 def policy_config(policy_type: str, overrides: dict) -> PreTrainedConfig:
@@ -71,8 +61,11 @@ def main() -> None:
     make_policy(policy_config("flow_unet", {}), ds_meta=dataset.meta).save_pretrained(teacher_dir)
 
     rows = []
-    for setting, (policy_type, overrides) in SETTINGS.items():
-        overrides = {k: (str(teacher_dir) if v == "{teacher}" else v) for k, v in overrides.items()}
+    for setting, (run, eval_overrides) in SETTINGS.items():
+        policy_type, train_overrides = TRAININGS[run]
+        overrides = {
+            k: (str(teacher_dir) if v == "{teacher}" else v) for k, v in (train_overrides | eval_overrides).items()
+        }
         cfg = policy_config(policy_type, overrides)
         policy = make_policy(cfg, ds_meta=dataset.meta)
         pre, _ = make_pre_post_processors(cfg, dataset_stats=dataset.meta.stats)

@@ -25,6 +25,7 @@ from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 import lerobot_flowpolicies  # noqa: F401
 from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env, place_state
 from lerobot_flowpolicies.datasets.pusht_zarr import load_pusht_zarr
+from lerobot_flowpolicies.study.settings import SETTINGS
 
 REPO = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("pusht_study", REPO / "scripts/pusht_study.py")
@@ -41,12 +42,11 @@ SHOWN = (
 
 
 def load(setting: str, step: int):
-    run, flags = study.SETTINGS[setting]
+    run, overrides = SETTINGS[setting]
     path = study.checkpoint(run, step)
     cfg = PreTrainedConfig.from_pretrained(path)
-    for flag in flags:
-        key, value = flag.removeprefix("--policy.").split("=")
-        setattr(cfg, key, int(value) if value.isdigit() else value)
+    for key, value in overrides.items():
+        setattr(cfg, key, value)
     policy = get_policy_class(cfg.type).from_pretrained(path, config=cfg)
     pre, post = make_pre_post_processors(cfg, pretrained_path=str(path))
     return policy, pre, post
@@ -64,7 +64,7 @@ def main() -> None:
     )
     args = parser.parse_args()
     torch.manual_seed(0)
-    shown = [s for s in SHOWN if study.checkpoint(study.SETTINGS[s][0], args.step).is_dir()]
+    shown = [s for s in SHOWN if study.checkpoint(SETTINGS[s][0], args.step).is_dir()]
     if not shown:
         raise SystemExit(f"no trained checkpoint at step {args.step} under {study.WORK}")
     dataset = LeRobotDataset(

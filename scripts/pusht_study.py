@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from lerobot_flowpolicies.study.media import video_to_gif
+from lerobot_flowpolicies.study.settings import SETTINGS, TRAININGS, policy_flags
 from lerobot_flowpolicies.study.train import parse_train_log
 
 REPO = Path(__file__).resolve().parents[1]
@@ -28,33 +29,6 @@ GIFS = REPO / "report/gifs"
 WORK = REPO / "outputs/pusht_study"
 EVAL_SEED = 100_000
 BIN = Path(sys.executable).parent
-
-# training run -> extra lerobot-train flags ({teacher} is the flow_unet run's final checkpoint)
-TRAININGS = {
-    "diffusion": ["--policy.type=diffusion"],
-    "regression_unet": ["--policy.type=regression_unet"],
-    "flow_unet": ["--policy.type=flow_unet"],
-    "flow_unet_reflow": [
-        "--policy.type=flow_unet",
-        "--policy.reflow_teacher_path={teacher}",
-        "--policy.num_inference_steps=1",
-    ],
-    "meanflow_unet": ["--policy.type=meanflow_unet"],
-}
-# evaluated setting -> (training run, extra lerobot-eval flags)
-SETTINGS = {
-    "diffusion_ddpm100": ("diffusion", ["--policy.num_inference_steps=100"]),
-    "diffusion_ddim10": (
-        "diffusion",
-        ["--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10"],
-    ),
-    "regression_unet": ("regression_unet", []),
-    "flow_unet_k1": ("flow_unet", ["--policy.num_inference_steps=1"]),
-    "flow_unet_k2": ("flow_unet", ["--policy.num_inference_steps=2"]),
-    "flow_unet_k10": ("flow_unet", ["--policy.num_inference_steps=10"]),
-    "flow_unet_reflow_k1": ("flow_unet_reflow", ["--policy.num_inference_steps=1"]),
-    "meanflow_unet_k1": ("meanflow_unet", ["--policy.num_inference_steps=1"]),
-}
 
 
 def git_revision() -> str:
@@ -74,7 +48,12 @@ def train(run: str, steps: int, save_freq: int, git_commit: bool) -> None:
     out = WORK / run
     if checkpoint(run, steps).is_dir():
         return
-    extra = [f.format(teacher=checkpoint("flow_unet", steps)) for f in TRAININGS[run]]
+    policy_type, overrides = TRAININGS[run]
+    teacher = str(checkpoint("flow_unet", steps))
+    extra = [
+        f"--policy.type={policy_type}",
+        *policy_flags({k: str(v).format(teacher=teacher) for k, v in overrides.items()}),
+    ]
     last = out / "checkpoints" / "last"
     if last.is_dir():
         cmd = [
@@ -134,7 +113,7 @@ def train(run: str, steps: int, save_freq: int, git_commit: bool) -> None:
 
 
 def evaluate(setting: str, step: int, n_episodes: int, final: bool, git_commit: bool) -> None:
-    run, flags = SETTINGS[setting]
+    run, overrides = SETTINGS[setting]
     path = RESULTS / setting / f"step_{step:06d}.json"
     if path.exists() or not checkpoint(run, step).is_dir():
         return
@@ -143,7 +122,7 @@ def evaluate(setting: str, step: int, n_episodes: int, final: bool, git_commit: 
     cmd = [
         str(BIN / "lerobot-eval"),
         f"--policy.path={checkpoint(run, step)}",
-        *flags,
+        *policy_flags(overrides),
         "--env.type=pusht",
         "--env.obs_type=environment_state_agent_pos",
         "--env.episode_length=300",
