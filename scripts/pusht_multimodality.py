@@ -10,7 +10,6 @@ Writes report/figures/pusht_multimodality.png.
 """
 
 import argparse
-import importlib.util
 from pathlib import Path
 
 import matplotlib
@@ -25,12 +24,10 @@ from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 import lerobot_flowpolicies  # noqa: F401
 from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env, place_state
 from lerobot_flowpolicies.datasets.pusht_zarr import load_pusht_zarr
-from lerobot_flowpolicies.study.settings import SETTINGS
+from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint
 
 REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("pusht_study", REPO / "scripts/pusht_study.py")
-study = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(study)
+WORK = REPO / "outputs/pusht_study"
 SHOWN = (
     "diffusion_ddpm100",
     "regression_unet",
@@ -43,7 +40,7 @@ SHOWN = (
 
 def load(setting: str, step: int):
     run, overrides = SETTINGS[setting]
-    path = study.checkpoint(run, step)
+    path = checkpoint(WORK, run, step)
     cfg = PreTrainedConfig.from_pretrained(path)
     for key, value in overrides.items():
         setattr(cfg, key, value)
@@ -64,9 +61,9 @@ def main() -> None:
     )
     args = parser.parse_args()
     torch.manual_seed(0)
-    shown = [s for s in SHOWN if study.checkpoint(SETTINGS[s][0], args.step).is_dir()]
+    shown = [s for s in SHOWN if checkpoint(WORK, SETTINGS[s][0], args.step).is_dir()]
     if not shown:
-        raise SystemExit(f"no trained checkpoint at step {args.step} under {study.WORK}")
+        raise SystemExit(f"no trained checkpoint at step {args.step} under {WORK}")
     dataset = LeRobotDataset(
         "flowpolicies/pusht_keypoints",
         delta_timestamps={"observation.state": [-0.1, 0.0], "observation.environment_state": [-0.1, 0.0]},

@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+from lerobot_flowpolicies.study import settings
 from lerobot_flowpolicies.study.media import video_to_gif
 from lerobot_flowpolicies.study.settings import SETTINGS, TRAININGS, policy_flags
 from lerobot_flowpolicies.study.train import parse_train_log
@@ -41,7 +42,7 @@ def commit(paths: list[Path], message: str) -> None:
 
 
 def checkpoint(run: str, step: int) -> Path:
-    return WORK / run / "checkpoints" / f"{step:06d}" / "pretrained_model"
+    return settings.checkpoint(WORK, run, step)
 
 
 def train(run: str, steps: int, save_freq: int, git_commit: bool) -> None:

@@ -1,6 +1,8 @@
 """The Push-T study's training runs and evaluated settings, defined once for the runner, the benchmark
 and the figures. Overrides are policy-config fields; `policy_flags` turns them into lerobot CLI flags."""
 
+from pathlib import Path
+
 # training run -> (policy type, config overrides); "{teacher}" is the flow_unet run's final checkpoint
 TRAININGS: dict[str, tuple[str, dict]] = {
     "diffusion": ("diffusion", {}),
@@ -25,3 +27,8 @@ SETTINGS: dict[str, tuple[str, dict]] = {
 def policy_flags(overrides: dict) -> list[str]:
     """{"num_inference_steps": 1} -> ["--policy.num_inference_steps=1"]."""
     return [f"--policy.{key}={value}" for key, value in overrides.items()]
+
+
+def checkpoint(work_dir: Path, run: str, step: int) -> Path:
+    """The pretrained_model folder lerobot-train saved for `run` at `step` under `work_dir`."""
+    return work_dir / run / "checkpoints" / f"{step:06d}" / "pretrained_model"
