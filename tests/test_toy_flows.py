@@ -8,7 +8,13 @@ from lerobot_flowpolicies.flows import meanflow_target
 from toy_flows import run
 from toy_flows.data import ToyData, load_target, pentagon_clusters
 from toy_flows.model import MLP
-from toy_flows.optimal_transport import coupling_cost, minibatch_pairing, sample_plan, wasserstein
+from toy_flows.optimal_transport import (
+    barycentric_partners,
+    coupling_cost,
+    minibatch_pairing,
+    sample_plan,
+    wasserstein,
+)
 from toy_flows.pipeline import generate
 
 
@@ -26,6 +32,16 @@ def test_minibatch_plans_approach_the_global_plan():
     costs = [coupling_cost(data.x0, data.x1, minibatch_pairing(data.x0, data.x1, b)) for b in (8, 64, 512)]
     assert costs[0] > costs[1] > costs[2]
     assert costs[2] == pytest.approx(coupling_cost(data.x0, data.x1, j_global), rel=1e-6)
+
+
+def test_barycentric_partners_follow_the_exact_plan_and_descend_w2():
+    data = ToyData.make(seed=0, n=256)
+    # equal sizes: the plan is a permutation, so the partners are sample_plan's
+    assert torch.allclose(barycentric_partners(data.x0, data.x1), sample_plan(data.x0, data.x1)[1], atol=1e-6)
+    # 256 points onto the 150 distinct targets: a small step towards the partners lowers W2 to the target
+    x, y = data.x0, data.target_points
+    step = x + 0.1 * (barycentric_partners(x, y) - x)
+    assert wasserstein(step, y) < wasserstein(x, y)
 
 
 def test_wasserstein_of_a_set_with_itself_is_zero_and_of_a_shift_is_the_shift():

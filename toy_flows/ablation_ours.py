@@ -1,13 +1,18 @@
-"""Variants of our one-step OT generator, on the default toy data and budget (5000 steps, lr 1e-3).
+"""Variants of our one-step OT generator, on the default toy data and budget (5000 steps, batch 256, lr 1e-3).
 
-    python toy_flows/ablation_ours.py      # about 10 minutes on 2 CPU cores
+    python toy_flows/ablation_ours.py [--variants minibatch:0 minibatch:0.5 full:0 full:0.5 full:1]
 
-plain-256 / plain-512: minibatch W2^2 without debiasing, OT batch 256 / 512; warm-plain-256: 1000 steps of
-regression on the global OT plan's pairs, then 4000 plain steps; debiased-256: the method of run.py.
-Prints W2 from the fixed x0 and from fresh noise for each.
+A variant is TARGET:WEIGHT. TARGET is what each generated batch is transported to: `minibatch`, a batch of
+256 target points drawn with replacement (exact plan, a permutation), or `full`, all the distinct target
+points (exact plan, barycentric partners: the method of run.py). WEIGHT is the debiasing weight, the
+multiple of the W2^2 between two independent generated batches that is subtracted. Prints W2 from the
+fixed x0 and from fresh noise, and writes report/results/toy_ablation_ours.json.
 """
 
+import argparse
+import json
 import time
+from pathlib import Path
 
 import torch
 import torch.nn.functional as F  # noqa: N812
@@ -17,47 +22,48 @@ from toy_flows.model import MLP
 from toy_flows.optimal_transport import sample_plan, wasserstein
 from toy_flows.pipeline import TrainConfig, _fit, generate_one_step, train_ot_generator
 
-
-def plain_loss(model: MLP, data: ToyData, batch_size: int):
-    def loss(g):
-        z = torch.randn(batch_size, 2, generator=g)
-        y = data.x1[torch.randint(len(data.x1), (batch_size,), generator=g)]
-        out = generate_one_step(model, z)
-        return F.mse_loss(out, sample_plan(out.detach(), y)[1])
-
-    return loss
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_VARIANTS = ("minibatch:0", "minibatch:0.5", "full:0", "full:0.5", "full:1")
 
 
-def global_plan_loss(model: MLP, data: ToyData, j_global: torch.Tensor):
-    """Regression of g(x0[i]) on its partner x1[j_global[i]] under the global OT plan."""
+def minibatch_target_loss(model: MLP, data: ToyData, cfg: TrainConfig, debias_weight: float):
+    """The first version of ours: transport to a minibatch of targets instead of the whole target."""
 
     def loss(g):
-        i = torch.randint(len(data.x0), (256,), generator=g)
-        return F.mse_loss(generate_one_step(model, data.x0[i]), data.x1[j_global][i])
+        out, other = generate_one_step(model, torch.randn(2 * cfg.batch_size, 2, generator=g)).chunk(2)
+        y = data.x1[torch.randint(len(data.x1), (cfg.batch_size,), generator=g)]
+        pull = F.mse_loss(out, sample_plan(out.detach(), y)[1])
+        return pull - debias_weight * F.mse_loss(out, sample_plan(out.detach(), other.detach())[1])
 
     return loss
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--variants", nargs="+", default=[*DEFAULT_VARIANTS])
+    parser.add_argument("--steps", type=int, default=5000)
+    parser.add_argument("--out", type=Path, default=REPO / "report/results/toy_ablation_ours.json")
+    args = parser.parse_args()
     torch.set_num_threads(2)
-    data = ToyData.make(0)
-    _, _, j_global = sample_plan(data.x0, data.x1)
-    for name in ("plain-256", "plain-512", "warm-plain-256", "debiased-256"):
+    data, cfg, rows = ToyData.make(0), TrainConfig(args.steps, 256), []
+    for variant in args.variants:
+        target, weight = variant.split(":")
         torch.manual_seed(0)
         model, start = MLP(0), time.perf_counter()
-        if name == "debiased-256":
-            train_ot_generator(model, data, TrainConfig(5000, 256))
-        elif name == "warm-plain-256":
-            _fit(model, global_plan_loss(model, data, j_global), TrainConfig(1000, 256), "warm start")
-            _fit(model, plain_loss(model, data, 256), TrainConfig(4000, 256), name)
+        if target == "full":
+            train_ot_generator(model, data, cfg, debias_weight=float(weight))
+        elif target == "minibatch":
+            _fit(model, minibatch_target_loss(model, data, cfg, float(weight)), cfg, variant)
         else:
-            batch = int(name.split("-")[1])
-            _fit(model, plain_loss(model, data, batch), TrainConfig(5000, batch), name)
+            raise SystemExit(f"unknown target {target!r} in {variant!r}: use minibatch or full")
         with torch.no_grad():
             fixed = wasserstein(generate_one_step(model, data.x0), data.x1)
             fresh = wasserstein(generate_one_step(model, data.fresh_noise), data.x1)
         seconds = time.perf_counter() - start
-        print(f"{name}: W2 fixed x0 {fixed:.3f}, fresh noise {fresh:.3f}, {seconds:.0f} s", flush=True)
+        rows.append({"variant": variant, "w2_fixed_x0": fixed, "w2_fresh": fresh, "train_s": seconds})
+        print(f"{variant}: W2 fixed x0 {fixed:.3f}, fresh noise {fresh:.3f}, {seconds:.0f} s", flush=True)
+    command = "python toy_flows/ablation_ours.py --variants " + " ".join(args.variants)
+    args.out.write_text(json.dumps({"command": command, "machine": "2 CPU cores (no GPU)", "rows": rows}, indent=1))
 
 
 if __name__ == "__main__":

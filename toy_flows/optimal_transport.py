@@ -14,6 +14,14 @@ def sample_plan(x0: Tensor, x1: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     return x0, x1[j], j
 
 
+def barycentric_partners(x: Tensor, y: Tensor) -> Tensor:
+    """(len(x), 2): each point of x replaced by the mean of its partners under POT's exact plan between
+    uniform weights on x and on y (any sizes). Regressing x on these is a gradient step on W2^2(x, y)."""
+    xd, yd = x.detach().double().cpu().numpy(), y.detach().double().cpu().numpy()
+    plan = ot.emd(np.full(len(xd), 1 / len(xd)), np.full(len(yd), 1 / len(yd)), ot.dist(xd, yd))
+    return torch.from_numpy(plan @ yd / plan.sum(1, keepdims=True)).to(x.dtype)
+
+
 def wasserstein(x: Tensor, y: Tensor, p: int = 2) -> float:
     """Exact W_p between two point sets with uniform weights (POT's network simplex)."""
     a, b = x.detach().double().cpu().numpy(), y.detach().double().cpu().numpy()

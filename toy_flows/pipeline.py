@@ -21,7 +21,7 @@ from lerobot_flowpolicies.flows import (
 )
 from toy_flows.data import ToyData
 from toy_flows.model import MLP
-from toy_flows.optimal_transport import sample_plan
+from toy_flows.optimal_transport import barycentric_partners, sample_plan
 
 PairSampler = Callable[[int, torch.Generator], tuple[Tensor, Tensor]]
 """(batch_size, generator) -> (x0 (B, 2), x1 (B, 2)): the coupling a method trains on."""
@@ -115,27 +115,27 @@ def train_meanflow(
     return _fit(model, loss, cfg, "meanflow")
 
 
-def train_ot_generator(model: MLP, data: ToyData, cfg: TrainConfig) -> float:
-    """Ours: a one-step map g(z) = z + f(z), trained on fresh noise against re-solved OT pairs.
+def train_ot_generator(model: MLP, data: ToyData, cfg: TrainConfig, debias_weight: float = 0.5) -> float:
+    """Ours: a one-step map g(z) = z + f(z), trained on fresh noise against re-solved OT plans.
 
     A flow fixes its coupling between noise and data before training. Here, each step pushes fresh noise
-    through g and pairs the *generated* points with a batch of targets by the exact OT plan, then regresses
-    each generated point on its partner: gradient descent on the minibatch W2^2 between g's output and the
-    target (the plan is held fixed in the gradient, by the envelope theorem). A point that lands between
-    two clusters is pulled to one of them, not to their average. Minibatch W2^2 is biased: it is not
-    minimised by the target itself but by a more concentrated distribution. We subtract half the minibatch
-    W2^2 between two independent generated batches (as in debiased Sinkhorn divergences, Feydy et al.
-    2019, with exact plans): each generated point is also pushed away from its OT partner in the other
-    generated batch, which cancels the contraction. Never sees the fixed x0, so it cannot memorise pairs.
+    through g and solves the exact OT plan between the *generated* batch and the whole target distribution
+    (all its distinct points), then regresses each generated point on its barycentric partner: gradient
+    descent on W2^2 between g's batch and the target (the plan is held fixed in the gradient, by the
+    envelope theorem). A point that lands between two clusters is pulled to one of them, not to their
+    average. W2^2 of a finite batch is biased towards a too-concentrated g, so we subtract `debias_weight`
+    times the W2^2 between two independent generated batches (as in debiased Sinkhorn divergences, Feydy
+    et al. 2019, with exact plans): each generated point is also pushed away from its OT partner in the
+    other generated batch. Never sees the fixed x0, so it cannot memorise pairs.
     """
 
     def loss(g):
-        z = torch.randn(2 * cfg.batch_size, 2, generator=g)
-        y = data.x1[torch.randint(len(data.x1), (cfg.batch_size,), generator=g)]
-        out, other = generate_one_step(model, z).chunk(2)
-        _, partner, _ = sample_plan(out.detach(), y)
+        out, other = generate_one_step(model, torch.randn(2 * cfg.batch_size, 2, generator=g)).chunk(2)
+        pull = F.mse_loss(out, barycentric_partners(out, data.target_points))
+        if debias_weight == 0:
+            return pull
         _, twin, _ = sample_plan(out.detach(), other.detach())
-        return F.mse_loss(out, partner) - 0.5 * F.mse_loss(out, twin)
+        return pull - debias_weight * F.mse_loss(out, twin)
 
     return _fit(model, loss, cfg, "ours: OT generator")
 

@@ -1,7 +1,8 @@
 """The configuration our three policies share: LeRobot's `DiffusionConfig`, with Push-T defaults."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from lerobot.configs.types import NormalizationMode
 from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
 from lerobot_flowpolicies.flows import TIME_DISTRIBUTIONS
@@ -16,7 +17,9 @@ class UnetPolicyConfig(DiffusionConfig):
     unused by our policies.
 
     Defaults differ from LeRobot's diffusion where Push-T (Chi et al. 2023) differs: horizon 16, 8 action
-    steps, a ResNet18 trained from scratch with group norm (nothing is downloaded), 84x84 random crops.
+    steps, a ResNet18 trained from scratch with group norm (nothing is downloaded), 84x84 random crops,
+    and environment-state features (Push-T's keypoints, in pixels) min-max normalized to [-1, 1] as the
+    paper does: LeRobot's diffusion mapping has no ENV entry, so it feeds them to the UNet raw.
 
     Args:
         time_embedding_scale: continuous time t in [0, 1] enters the UNet's sinusoidal timestep embedding
@@ -29,6 +32,14 @@ class UnetPolicyConfig(DiffusionConfig):
     use_group_norm: bool = True
     crop_shape: tuple[int, int] | None = (84, 84)
     time_embedding_scale: float = 100.0
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.MEAN_STD,
+            "STATE": NormalizationMode.MIN_MAX,
+            "ENV": NormalizationMode.MIN_MAX,
+            "ACTION": NormalizationMode.MIN_MAX,
+        }
+    )
 
     def __post_init__(self):
         super().__post_init__()
