@@ -199,3 +199,22 @@ def test_padded_actions_are_left_out_of_the_loss_when_asked():
     torch.manual_seed(0)
     loss_garbage, _ = policy.forward(garbage)
     torch.testing.assert_close(loss, loss_garbage)
+
+
+@pytest.mark.parametrize("policy_type", ["regression_unet", "flow_unet", "meanflow_unet"])
+def test_keypoints_are_normalized_like_the_agent_position(policy_type):
+    """Push-T's keypoints (an ENV feature, in pixels) reach the UNet in [-1, 1], not raw."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    span = {"min": torch.zeros(2), "max": torch.full((2,), 512.0)}
+    stats = {
+        "observation.state": span,
+        "observation.environment_state": {"min": torch.zeros(4), "max": torch.full((4,), 512.0)},
+        "action": span,
+    }
+    preprocess, _ = make_pre_post_processors(tiny_config(policy_type), dataset_stats=stats)
+    batch = preprocess(
+        {"observation.state": torch.full((1, 2), 512.0), "observation.environment_state": torch.full((1, 4), 512.0)}
+    )
+    assert torch.allclose(batch["observation.environment_state"], torch.ones(1, 4))
+    assert torch.allclose(batch["observation.state"], torch.ones(1, 2))
