@@ -4,15 +4,18 @@
 
 Training runs `python -m lerobot_flowpolicies.study.train` (lerobot-train fed from memory) on
 configs/pusht_keypoints_cpu.json, checkpoints under outputs/pusht_study/ (not committed). A run cut off
-resumes from its last checkpoint (`--resume=true`). Each setting is evaluated with lerobot-eval at 25% and
-50% of the budget (50 episodes) and at 100% (100 episodes), on the same env seeds for all, and its result
-(per-episode outcomes, command, git revision) is written to report/results/pusht/<setting>/step_<N>.json
-as soon as it exists, and committed with --git-commit. Whatever exists is skipped.
+resumes from its last checkpoint (`--resume=true`); each checkpoint's training segment (steps, wall time)
+is recorded in report/results/pusht/train_<run>.json as soon as it is saved. Each setting is evaluated with
+lerobot-eval at 25% and 50% of the budget (50 episodes) and at 100% (100 episodes), on the same env seeds for
+all, as soon as that checkpoint exists, with the trainer paused meanwhile; its result (per-episode outcomes,
+command, git revision) is written to report/results/pusht/<setting>/step_<N>.json and committed with
+--git-commit. Whatever exists is skipped.
 """
 
 import argparse
 import json
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -45,54 +48,23 @@ def checkpoint(run: str, step: int) -> Path:
     return settings.checkpoint(WORK, run, step)
 
 
-def train(run: str, steps: int, save_freq: int, git_commit: bool) -> None:
-    out = WORK / run
-    if checkpoint(run, steps).is_dir():
-        return
-    policy_type, overrides = TRAININGS[run]
-    teacher = str(checkpoint("flow_unet", steps))
-    extra = [
-        f"--policy.type={policy_type}",
-        *policy_flags({k: str(v).format(teacher=teacher) for k, v in overrides.items()}),
-    ]
-    last = out / "checkpoints" / "last"
-    if last.is_dir():
-        cmd = [
-            sys.executable,
-            "-m",
-            "lerobot_flowpolicies.study.train",
-            "--resume=true",
-            f"--config_path={last / 'pretrained_model' / 'train_config.json'}",
-        ]
-    else:
-        shutil.rmtree(out, ignore_errors=True)
-        cmd = [
-            sys.executable,
-            "-m",
-            "lerobot_flowpolicies.study.train",
-            f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
-            *extra,
-            f"--steps={steps}",
-            f"--save_freq={save_freq}",
-            "--seed=1000",
-            f"--output_dir={out}",
-        ]
-    start_step = (
-        int(json.loads((last / "training_state" / "training_step.json").read_text())["step"]) if last.is_dir() else 0
-    )
-    print(f"[study] training {run} from step {start_step}: {' '.join(cmd)}", flush=True)
-    start = time.perf_counter()
-    WORK.mkdir(parents=True, exist_ok=True)
-    with open(WORK / f"{run}.log", "a") as log:
-        subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
-    wall = time.perf_counter() - start
+def saved_step(run: str) -> int:
+    """The step of the run's last complete checkpoint (lerobot-train re-links `last` after saving), or 0."""
+    last = WORK / run / "checkpoints" / "last"
+    return int(last.resolve().name) if last.is_dir() else 0
+
+
+def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: list[str], git_commit: bool) -> None:
+    """Append the training segment (from_step, to_step] with its wall time (eval pauses excluded) to
+    report/results/pusht/train_<run>.json, so that a run cut off between sessions keeps its cost."""
     info_path = RESULTS / f"train_{run}.json"
     info = json.loads(info_path.read_text()) if info_path.exists() else {"run": run, "segments": []}
-    logged = [r for r in parse_train_log((WORK / f"{run}.log").read_text()) if r["step"] > start_step]
+    log = parse_train_log((WORK / f"{run}.log").read_text())
+    logged = [r for r in log if from_step < r["step"] <= to_step]
     info["segments"].append(
         {
-            "from_step": start_step,
-            "to_step": steps,
+            "from_step": from_step,
+            "to_step": to_step,
             "wall_s": wall,
             "command": " ".join(cmd),
             # median over log intervals: robust to an interval that held a pause (SIGSTOP)
@@ -101,16 +73,81 @@ def train(run: str, steps: int, save_freq: int, git_commit: bool) -> None:
             "machine": "2 CPU cores (no GPU)",
         }
     )
+    done = sum(s["to_step"] - s["from_step"] for s in info["segments"])
+    info["steps_done"] = done
     info["wall_s"] = sum(s["wall_s"] for s in info["segments"])
-    info["steps_per_s"] = steps / info["wall_s"]
-    info["logged_steps_per_s"] = 1 / (
-        sum(s["logged_step_s"] * (s["to_step"] - s["from_step"]) for s in info["segments"]) / steps
+    info["steps_per_s"] = done / info["wall_s"]
+    info["logged_steps_per_s"] = done / sum(
+        s["logged_step_s"] * (s["to_step"] - s["from_step"]) for s in info["segments"]
     )
-    info["train_log"] = parse_train_log((WORK / f"{run}.log").read_text())
+    info["train_log"] = log
     RESULTS.mkdir(parents=True, exist_ok=True)
     info_path.write_text(json.dumps(info, indent=1))
     if git_commit:
-        commit([info_path], f"Push-T study: trained {run} ({steps} steps)")
+        commit([info_path], f"Push-T study: trained {run} to step {to_step}")
+
+
+def train_and_evaluate(run: str, steps: int, points: list[tuple[int, int]], git_commit: bool) -> None:
+    """Train `run` to `steps` (resuming from its last checkpoint) and evaluate every setting of it at each
+    (step, n_episodes) point as soon as that checkpoint exists, with the trainer paused (SIGSTOP) meanwhile:
+    the two never share the cores, and results arrive during training."""
+    settings_of_run = [s for s, (r, _) in SETTINGS.items() if r == run]
+
+    def evaluate_ready() -> None:
+        for step, n in points:
+            for setting in settings_of_run:
+                evaluate(setting, step, n, step == steps, git_commit)
+
+    if not checkpoint(run, steps).is_dir():
+        out, start_step = WORK / run, saved_step(run)
+        if start_step:
+            cmd = [
+                sys.executable,
+                "-m",
+                "lerobot_flowpolicies.study.train",
+                "--resume=true",
+                f"--config_path={out / 'checkpoints/last/pretrained_model/train_config.json'}",
+            ]
+        else:
+            shutil.rmtree(out, ignore_errors=True)
+            policy_type, overrides = TRAININGS[run]
+            teacher = str(checkpoint("flow_unet", steps))
+            cmd = [
+                sys.executable,
+                "-m",
+                "lerobot_flowpolicies.study.train",
+                f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
+                f"--policy.type={policy_type}",
+                *policy_flags({k: str(v).format(teacher=teacher) for k, v in overrides.items()}),
+                f"--steps={steps}",
+                f"--save_freq={steps // 4}",
+                "--seed=1000",
+                f"--output_dir={out}",
+            ]
+        print(f"[study] training {run} from step {start_step}: {' '.join(cmd)}", flush=True)
+        WORK.mkdir(parents=True, exist_ok=True)
+        with open(WORK / f"{run}.log", "a") as log:
+            trainer = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+        recorded, active_since = start_step, time.perf_counter()
+        try:
+            while trainer.poll() is None or saved_step(run) > recorded:
+                time.sleep(10)
+                if saved_step(run) > recorded:
+                    now = time.perf_counter()
+                    record_segment(run, recorded, saved_step(run), now - active_since, cmd, git_commit)
+                    recorded = saved_step(run)
+                    trainer.send_signal(signal.SIGSTOP)
+                    try:
+                        evaluate_ready()
+                    finally:
+                        trainer.send_signal(signal.SIGCONT)
+                    active_since = time.perf_counter()
+        finally:
+            if trainer.poll() is None:
+                trainer.terminate()
+        if trainer.returncode != 0:
+            raise SystemExit(f"training {run} failed (exit {trainer.returncode}); see {WORK / f'{run}.log'}")
+    evaluate_ready()
 
 
 def evaluate(setting: str, step: int, n_episodes: int, final: bool, git_commit: bool) -> None:
@@ -186,11 +223,7 @@ def main() -> None:
     args = parser.parse_args()
     points = [(args.steps // 4, 50), (args.steps // 2, 50), (args.steps, 100)]
     for run in args.policies:
-        train(run, args.steps, args.steps // 4, args.git_commit)
-        for setting, (setting_run, _) in SETTINGS.items():
-            if setting_run == run:
-                for step, n in points:
-                    evaluate(setting, step, n, step == args.steps, args.git_commit)
+        train_and_evaluate(run, args.steps, points, args.git_commit)
 
 
 if __name__ == "__main__":
