@@ -4,7 +4,7 @@
 
 A variant is TARGET:WEIGHT. TARGET is what each generated batch is transported to: `minibatch`, a batch of
 256 target points drawn with replacement (exact plan, a permutation), or `full`, all the distinct target
-points (exact plan, barycentric partners: the method of run.py). WEIGHT is the debiasing weight, the
+points (exact plan, barycentric partners); run.py uses minibatch:0.5. WEIGHT is the debiasing weight, the
 multiple of the W2^2 between two independent generated batches that is subtracted. Prints W2 from the
 fixed x0 and from fresh noise, and writes report/results/toy_ablation_ours.json.
 """
@@ -15,27 +15,14 @@ import time
 from pathlib import Path
 
 import torch
-import torch.nn.functional as F  # noqa: N812
 
 from toy_flows.data import ToyData
 from toy_flows.model import MLP
-from toy_flows.optimal_transport import sample_plan, wasserstein
-from toy_flows.pipeline import TrainConfig, _fit, generate_one_step, train_ot_generator
+from toy_flows.optimal_transport import wasserstein
+from toy_flows.pipeline import TrainConfig, generate_one_step, train_ot_generator
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_VARIANTS = ("minibatch:0", "minibatch:0.5", "full:0", "full:0.5", "full:1")
-
-
-def minibatch_target_loss(model: MLP, data: ToyData, cfg: TrainConfig, debias_weight: float):
-    """The first version of ours: transport to a minibatch of targets instead of the whole target."""
-
-    def loss(g):
-        out, other = generate_one_step(model, torch.randn(2 * cfg.batch_size, 2, generator=g)).chunk(2)
-        y = data.x1[torch.randint(len(data.x1), (cfg.batch_size,), generator=g)]
-        pull = F.mse_loss(out, sample_plan(out.detach(), y)[1])
-        return pull - debias_weight * F.mse_loss(out, sample_plan(out.detach(), other.detach())[1])
-
-    return loss
 
 
 def main() -> None:
@@ -50,12 +37,7 @@ def main() -> None:
         target, weight = variant.split(":")
         torch.manual_seed(0)
         model, start = MLP(0), time.perf_counter()
-        if target == "full":
-            train_ot_generator(model, data, cfg, debias_weight=float(weight))
-        elif target == "minibatch":
-            _fit(model, minibatch_target_loss(model, data, cfg, float(weight)), cfg, variant)
-        else:
-            raise SystemExit(f"unknown target {target!r} in {variant!r}: use minibatch or full")
+        train_ot_generator(model, data, cfg, target=target, debias_weight=float(weight))
         with torch.no_grad():
             fixed = wasserstein(generate_one_step(model, data.x0), data.x1)
             fresh = wasserstein(generate_one_step(model, data.fresh_noise), data.x1)

@@ -115,27 +115,34 @@ def train_meanflow(
     return _fit(model, loss, cfg, "meanflow")
 
 
-def train_ot_generator(model: MLP, data: ToyData, cfg: TrainConfig, debias_weight: float = 0.5) -> float:
+def train_ot_generator(
+    model: MLP, data: ToyData, cfg: TrainConfig, target: str = "minibatch", debias_weight: float = 0.5
+) -> float:
     """Ours: a one-step map g(z) = z + f(z), trained on fresh noise against re-solved OT plans.
 
     A flow fixes its coupling between noise and data before training. Here, each step pushes fresh noise
-    through g and solves the exact OT plan between the *generated* batch and the whole target distribution
-    (all its distinct points), then regresses each generated point on its barycentric partner: gradient
-    descent on W2^2 between g's batch and the target (the plan is held fixed in the gradient, by the
-    envelope theorem). A point that lands between two clusters is pulled to one of them, not to their
-    average. W2^2 of a finite batch is biased towards a too-concentrated g, so we subtract `debias_weight`
-    times the W2^2 between two independent generated batches (as in debiased Sinkhorn divergences, Feydy
-    et al. 2019, with exact plans): each generated point is also pushed away from its OT partner in the
-    other generated batch. Never sees the fixed x0, so it cannot memorise pairs.
+    through g, solves the exact OT plan between the *generated* batch and the target, and regresses each
+    generated point on its partner: gradient descent on W2^2 between g's batch and the target (the plan is
+    held fixed in the gradient, by the envelope theorem). A point that lands between two clusters is pulled
+    to one of them, not to their average. `target` is what the batch is transported to: "minibatch", a
+    batch of target points drawn with replacement (the plan is a permutation), or "full", all the distinct
+    target points (barycentric partners). W2^2 of finite batches is biased towards a too-concentrated g, so
+    we subtract `debias_weight` times the W2^2 between two independent generated batches (as in debiased
+    Sinkhorn divergences, Feydy et al. 2019, with exact plans): each generated point is also pushed away
+    from its OT partner in the other generated batch. Never sees the fixed x0, so it cannot memorise pairs.
     """
+    if target not in ("minibatch", "full"):
+        raise ValueError(f"target must be 'minibatch' or 'full', got {target!r}")
 
     def loss(g):
         out, other = generate_one_step(model, torch.randn(2 * cfg.batch_size, 2, generator=g)).chunk(2)
-        pull = F.mse_loss(out, barycentric_partners(out, data.target_points))
-        if debias_weight == 0:
-            return pull
-        _, twin, _ = sample_plan(out.detach(), other.detach())
-        return pull - debias_weight * F.mse_loss(out, twin)
+        if target == "full":
+            partner = barycentric_partners(out, data.target_points)
+        else:
+            y = data.x1[torch.randint(len(data.x1), (cfg.batch_size,), generator=g)]
+            partner = sample_plan(out.detach(), y)[1]
+        twin = sample_plan(out.detach(), other.detach())[1]
+        return F.mse_loss(out, partner) - debias_weight * F.mse_loss(out, twin)
 
     return _fit(model, loss, cfg, "ours: OT generator")
 
