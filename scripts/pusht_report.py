@@ -2,10 +2,11 @@
 
     python scripts/pusht_report.py
 
-Writes report/results/pusht_table.md and report/figures/pusht_learning_curves.png from whatever results
-exist (the study can span sessions). Success rate with the 68% interval of its Beta(k + 1, n - k + 1)
-posterior; average max reward is the Diffusion Policy paper's Push-T score (max over the episode of
-min(1, coverage / 0.95)); latency and NFE from report/results/benchmark_cpu.json.
+Writes report/results/pusht_table.md (and the same table into report/report.md, between its pusht_table
+markers) and report/figures/pusht_learning_curves.png from whatever results exist (the study can span
+sessions). Success rate with the 68% interval of its Beta(k + 1, n - k + 1) posterior; average max reward
+is the Diffusion Policy paper's Push-T score (max over the episode of min(1, coverage / 0.95)); latency
+and NFE from report/results/benchmark_cpu.json.
 """
 
 import json
@@ -19,6 +20,7 @@ from scipy.stats import beta
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "report/results/pusht"
+TABLE_START, TABLE_END = "<!-- pusht_table -->", "<!-- /pusht_table -->"  # the table's place in report.md
 
 
 def success_interval(successes: list[bool]) -> tuple[float, float, float]:
@@ -65,7 +67,11 @@ def main() -> None:
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(REPO / "report/figures/pusht_learning_curves.png", dpi=110)
-    (REPO / "report/results/pusht_table.md").write_text("\n".join(lines) + "\n")
+    table = "\n".join(lines) + "\n"
+    (REPO / "report/results/pusht_table.md").write_text(table)
+    report = REPO / "report/report.md"
+    head, rest = report.read_text().split(TABLE_START, 1)
+    report.write_text(head + TABLE_START + "\n" + table + TABLE_END + rest.split(TABLE_END, 1)[1])
     print("\n".join(lines))
 
 
