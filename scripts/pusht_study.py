@@ -132,10 +132,10 @@ def train_and_evaluate(run: str, steps: int, points: list[tuple[int, int]], git_
         try:
             while trainer.poll() is None or saved_step(run) > recorded:
                 time.sleep(10)
-                if saved_step(run) > recorded:
-                    now = time.perf_counter()
-                    record_segment(run, recorded, saved_step(run), now - active_since, cmd, git_commit)
-                    recorded = saved_step(run)
+                step = saved_step(run)
+                if step > recorded:
+                    record_segment(run, recorded, step, time.perf_counter() - active_since, cmd, git_commit)
+                    recorded = step
                     trainer.send_signal(signal.SIGSTOP)
                     try:
                         evaluate_ready()

@@ -11,6 +11,8 @@ fixed x0 and from fresh noise, and writes report/results/toy_ablation_ours.json.
 
 import argparse
 import json
+import shlex
+import sys
 import time
 from pathlib import Path
 
@@ -44,7 +46,7 @@ def main() -> None:
         seconds = time.perf_counter() - start
         rows.append({"variant": variant, "w2_fixed_x0": fixed, "w2_fresh": fresh, "train_s": seconds})
         print(f"{variant}: W2 fixed x0 {fixed:.3f}, fresh noise {fresh:.3f}, {seconds:.0f} s", flush=True)
-    command = "python toy_flows/ablation_ours.py --variants " + " ".join(args.variants)
+    command = shlex.join(["python", "toy_flows/ablation_ours.py", *sys.argv[1:]])
     args.out.write_text(json.dumps({"command": command, "machine": "2 CPU cores (no GPU)", "rows": rows}, indent=1))
 
 

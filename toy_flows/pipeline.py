@@ -141,8 +141,10 @@ def train_ot_generator(
         else:
             y = data.x1[torch.randint(len(data.x1), (cfg.batch_size,), generator=g)]
             partner = sample_plan(out.detach(), y)[1]
-        twin = sample_plan(out.detach(), other.detach())[1]
-        return F.mse_loss(out, partner) - debias_weight * F.mse_loss(out, twin)
+        pull = F.mse_loss(out, partner)
+        if debias_weight == 0:  # no twin plan to solve
+            return pull
+        return pull - debias_weight * F.mse_loss(out, sample_plan(out.detach(), other.detach())[1])
 
     return _fit(model, loss, cfg, "ours: OT generator")
 
