@@ -9,7 +9,8 @@ is recorded in report/results/pusht/train_<run>.json as soon as it is saved. Eac
 lerobot-eval at 25% and 50% of the budget (50 episodes) and at 100% (100 episodes), on the same env seeds for
 all, as soon as that checkpoint exists, with the trainer paused meanwhile; its result (per-episode outcomes,
 command, git revision) is written to report/results/pusht/<setting>/step_<N>.json and committed with
---git-commit. Whatever exists is skipped.
+--git-commit. Whatever exists is skipped. `touch outputs/pusht_study/PAUSE` pauses training (not counted in
+its wall time) until the file is removed.
 """
 
 import argparse
@@ -31,6 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "report/results/pusht"
 GIFS = REPO / "report/gifs"
 WORK = REPO / "outputs/pusht_study"
+PAUSE = WORK / "PAUSE"
 EVAL_SEED = 100_000
 BIN = Path(sys.executable).parent
 
@@ -132,6 +134,15 @@ def train_and_evaluate(run: str, steps: int, points: list[tuple[int, int]], git_
         try:
             while trainer.poll() is None or saved_step(run) > recorded:
                 time.sleep(10)
+                if PAUSE.exists():
+                    paused_at = time.perf_counter()
+                    print(f"[study] paused while {PAUSE} exists", flush=True)
+                    trainer.send_signal(signal.SIGSTOP)
+                    while PAUSE.exists():
+                        time.sleep(5)
+                    trainer.send_signal(signal.SIGCONT)
+                    active_since += time.perf_counter() - paused_at
+                    print(f"[study] resumed after {time.perf_counter() - paused_at:.0f} s", flush=True)
                 step = saved_step(run)
                 if step > recorded:
                     record_segment(run, recorded, step, time.perf_counter() - active_since, cmd, git_commit)

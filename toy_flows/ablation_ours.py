@@ -4,7 +4,7 @@
 
 A variant is TARGET:WEIGHT. TARGET is what each generated batch is transported to: `minibatch`, a batch of
 256 target points drawn with replacement (exact plan, a permutation), or `full`, all the distinct target
-points (exact plan, barycentric partners); run.py uses minibatch:0.5. WEIGHT is the debiasing weight, the
+points (exact plan, barycentric partners); run.py uses the default, full:1. WEIGHT is the debiasing weight, the
 multiple of the W2^2 between two independent generated batches that is subtracted. Prints W2 from the
 fixed x0 and from fresh noise, and writes report/results/toy_ablation_ours.json.
 """

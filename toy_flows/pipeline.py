@@ -116,7 +116,7 @@ def train_meanflow(
 
 
 def train_ot_generator(
-    model: MLP, data: ToyData, cfg: TrainConfig, target: str = "minibatch", debias_weight: float = 0.5
+    model: MLP, data: ToyData, cfg: TrainConfig, target: str = "full", debias_weight: float = 1.0
 ) -> float:
     """Ours: a one-step map g(z) = z + f(z), trained on fresh noise against re-solved OT plans.
 
@@ -124,12 +124,14 @@ def train_ot_generator(
     through g, solves the exact OT plan between the *generated* batch and the target, and regresses each
     generated point on its partner: gradient descent on W2^2 between g's batch and the target (the plan is
     held fixed in the gradient, by the envelope theorem). A point that lands between two clusters is pulled
-    to one of them, not to their average. `target` is what the batch is transported to: "minibatch", a
-    batch of target points drawn with replacement (the plan is a permutation), or "full", all the distinct
-    target points (barycentric partners). W2^2 of finite batches is biased towards a too-concentrated g, so
-    we subtract `debias_weight` times the W2^2 between two independent generated batches (as in debiased
+    to one of them, not to their average. `target` is what the batch is transported to: "full" (default), all
+    the distinct target points (barycentric partners), or "minibatch", a batch of target points drawn with
+    replacement (the plan is a permutation). W2^2 of finite batches is biased towards a too-concentrated g,
+    so we subtract `debias_weight` times the W2^2 between two independent generated batches (as in debiased
     Sinkhorn divergences, Feydy et al. 2019, with exact plans): each generated point is also pushed away
-    from its OT partner in the other generated batch. Never sees the fixed x0, so it cannot memorise pairs.
+    from its OT partner in the other generated batch. Weight 1 (default) is the debiased estimator's
+    gradient with the twin batch held fixed; toy_flows/ablation_ours.py compares the variants. Never sees
+    the fixed x0, so it cannot memorise pairs.
     """
     if target not in ("minibatch", "full"):
         raise ValueError(f"target must be 'minibatch' or 'full', got {target!r}")

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import torch
+from tqdm import tqdm
 
 from toy_flows import visualize
 from toy_flows.data import N_POINTS, ToyData, load_target
@@ -173,7 +174,7 @@ def main(argv: list[str] | None = None) -> dict:
     add("ours", "one_step", ours, train_ot_generator(ours, data, cfg), label="ours: OT generator (1 step)")
 
     curves, rows = {}, []
-    for name, m in methods.items():
+    for name, m in tqdm(methods.items(), desc="evaluating (W2 vs NFE, figures)", unit="method"):
         grid = (1,) if m["kind"] == "one_step" else nfe_grid
         curves[m["label"]] = [(k, wasserstein(generate(m["kind"], m["model"], x0, k), x1)) for k in grid]
         for k in sorted({1, grid[-1]}):
