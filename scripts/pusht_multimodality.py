@@ -1,21 +1,26 @@
 """Sampled action chunks of every trained policy over the rendered Push-T frame, where demonstrations split.
 
-    python scripts/pusht_multimodality.py [--episodes 0 5 12] [--samples 64]
+    python scripts/pusht_multimodality.py [--frames F ...] [--samples 64] [--step 20000]
 
-The states are the first frames of the given episodes: there the agent has not touched the T yet and the
-demonstrations choose a side to go around. For each policy setting with a final checkpoint under
-outputs/pusht_study/, 64 chunks (the 8 executed actions) are sampled for the same observation and drawn
-over the frame; regression's chunks coincide, the generative policies' may spread over several routes.
-Writes report/figures/pusht_multimodality.png.
+The states (rows) are dataset frames where the human demonstrations split (`study/split_states.py`): among
+the 16 other episodes' nearest states (keypoints + agent position), the next 8 actions fall most cleanly
+into two groups. The first column draws those 16 demonstrated chunks from the frame's agent position; each
+next column draws 64 chunks (the 8 executed actions) that a policy setting with a final checkpoint under
+outputs/pusht_study/ samples for the same observation. Regression's chunks coincide; a generative policy
+that learned the split covers both groups. Each panel is labelled with the spread of the chunks' last
+actions (RMS distance to their mean, pixels of the 512 x 512 workspace). Writes
+report/figures/pusht_multimodality.png and report/results/pusht_multimodality.json (frames, spreads).
 """
 
 import argparse
+import json
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import numpy as np
 import torch
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -25,6 +30,7 @@ import lerobot_flowpolicies  # noqa: F401
 from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env, place_state
 from lerobot_flowpolicies.datasets.pusht_zarr import load_pusht_zarr
 from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint
+from lerobot_flowpolicies.study.split_states import find_split_states, neighbour_chunks
 
 REPO = Path(__file__).resolve().parents[1]
 WORK = REPO / "outputs/pusht_study"
@@ -36,6 +42,7 @@ SHOWN = (
     "flow_unet_reflow_k1",
     "meanflow_unet_k1",
 )
+NEIGHBOURS, HORIZON = 16, 8
 
 
 def load(setting: str, step: int):
@@ -49,9 +56,26 @@ def load(setting: str, step: int):
     return policy, pre, post
 
 
+def spread(chunks: np.ndarray) -> float:
+    """RMS distance of the chunks' (n, horizon, 2) last actions to their mean, pixels."""
+    last = chunks[:, -1]
+    return float(((last - last.mean(0)) ** 2).sum(-1).mean() ** 0.5)
+
+
+def draw(ax, frame_image: np.ndarray, chunks: np.ndarray, title: str | None, colour: str) -> None:
+    ax.imshow(frame_image, extent=(0, 512, 512, 0))
+    for chunk in chunks:
+        ax.plot(chunk[:, 0], chunk[:, 1], c=colour, lw=0.7, alpha=0.4)
+    ax.text(8, 500, f"spread {spread(chunks):.1f} px", fontsize=7, color="white", backgroundcolor="black")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    if title:
+        ax.set_title(title, fontsize=8)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--episodes", type=int, nargs="+", default=[0, 5, 12])
+    parser.add_argument("--frames", type=int, nargs="+", help="dataset frames (default: 3 split states)")
     parser.add_argument("--samples", type=int, default=64)
     parser.add_argument("--step", type=int, default=20_000, help="the checkpoint (training step) to draw")
     parser.add_argument(
@@ -68,38 +92,50 @@ def main() -> None:
         "flowpolicies/pusht_keypoints",
         delta_timestamps={"observation.state": [-0.1, 0.0], "observation.environment_state": [-0.1, 0.0]},
     )
-    env = make_pusht_env()
-    frames = [int(dataset.meta.episodes["dataset_from_index"][e]) for e in args.episodes]
-    fig, axes = plt.subplots(len(frames), len(shown), figsize=(2.6 * len(shown), 2.7 * len(frames)), squeeze=False)
+    columns = dataset.hf_dataset.with_format("numpy")[:]
+    obs = np.concatenate([columns["observation.state"], columns["observation.environment_state"]], axis=1)
+    actions, episode_ends = columns["action"], np.asarray(dataset.meta.episodes["dataset_to_index"])
+    frames = args.frames or find_split_states(obs, actions, episode_ends, k=NEIGHBOURS, horizon=HORIZON)
     recorded = load_pusht_zarr(args.zarr)["state"]  # dataset frame i is zarr frame i
-    for col, setting in enumerate(shown):
+    env = make_pusht_env()
+    images = []
+    for frame in frames:
+        place_state(env, recorded[frame])
+        images.append(env._render(visualize=True))
+
+    n_cols = len(shown) + 1
+    fig, axes = plt.subplots(len(frames), n_cols, figsize=(2.6 * n_cols, 2.7 * len(frames)), squeeze=False)
+    spreads: dict[str, dict[int, float]] = {"demonstrations": {}}
+    for row, frame in enumerate(frames):
+        demos = neighbour_chunks(obs, actions, episode_ends, frame, NEIGHBOURS, HORIZON)[0] + obs[frame, :2]
+        draw(axes[row, 0], images[row], demos, f"{NEIGHBOURS} nearest demonstrations" * (row == 0), "tab:green")
+        spreads["demonstrations"][frame] = spread(demos)
+        episode = int(np.searchsorted(episode_ends, frame, side="right"))
+        axes[row, 0].set_ylabel(f"frame {frame} (episode {episode})", fontsize=8)
+    for col, setting in enumerate(shown, start=1):
         policy, pre, post = load(setting, args.step)
+        spreads[setting] = {}
         for row, frame in enumerate(frames):
             item = dataset[frame]
-            obs = {
+            batch = {
                 k: item[k][None].expand(args.samples, *item[k].shape)
                 for k in ("observation.state", "observation.environment_state")
             }
             with torch.no_grad():
-                batch = pre(obs)
-                chunks = post(policy.predict_action_chunk(batch)).numpy()  # (samples, n_action_steps, 2), pixels of 512
-            place_state(env, recorded[frame])
-            ax = axes[row, col]
-            ax.imshow(env._render(visualize=True), extent=(0, 512, 512, 0))
-            for chunk in chunks:
-                ax.plot(chunk[:, 0], chunk[:, 1], c="tab:red", lw=0.7, alpha=0.4)
-            ax.set_xticks([])
-            ax.set_yticks([])
-            if row == 0:
-                ax.set_title(setting, fontsize=8)
-            if col == 0:
-                ax.set_ylabel(f"episode {args.episodes[row]}, frame 0", fontsize=8)
+                chunks = post(policy.predict_action_chunk(pre(batch))).numpy()  # (samples, 8, 2), pixels
+            draw(axes[row, col], images[row], chunks, setting if row == 0 else None, "tab:red")
+            spreads[setting][frame] = spread(chunks)
     fig.suptitle(
-        f"{args.samples} sampled action chunks (8 actions) per policy, same observation, step {args.step}",
+        f"Where demonstrations split: {args.samples} sampled action chunks (8 actions) per policy, same "
+        f"observation, step {args.step}",
         fontsize=9,
     )
     fig.tight_layout()
     fig.savefig(REPO / "report/figures/pusht_multimodality.png", dpi=110)
+    (REPO / "report/results/pusht_multimodality.json").write_text(
+        json.dumps({"step": args.step, "frames": frames, "last_action_spread_px": spreads}, indent=1)
+    )
+    print(json.dumps(spreads, indent=1))
 
 
 if __name__ == "__main__":

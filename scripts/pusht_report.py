@@ -18,6 +18,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from scipy.stats import beta
 
+from lerobot_flowpolicies.study.settings import SETTINGS
+
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "report/results/pusht"
 TABLE_START, TABLE_END = "<!-- pusht_table -->", "<!-- /pusht_table -->"  # the table's place in report.md
@@ -36,7 +38,7 @@ def main() -> None:
         else {"rows": []}
     )
     latency = {r["setting"]: r for r in bench["rows"]}
-    settings = sorted(p.name for p in RESULTS.iterdir() if p.is_dir()) if RESULTS.exists() else []
+    settings = [s for s in SETTINGS if (RESULTS / s).is_dir()]  # in the protocol's order
     lines = [
         "| setting | step | episodes | success % (68% interval) | avg max reward | NFE / chunk "
         "| chunk latency (batch 1) | train wall | train steps/s |",
