@@ -30,7 +30,7 @@ import lerobot_flowpolicies  # noqa: F401
 from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env, place_state
 from lerobot_flowpolicies.datasets.pusht_zarr import load_pusht_zarr
 from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint
-from lerobot_flowpolicies.study.split_states import find_split_states, neighbour_chunks
+from lerobot_flowpolicies.study.split_states import episode_of, find_split_states, neighbour_chunks
 
 REPO = Path(__file__).resolve().parents[1]
 WORK = REPO / "outputs/pusht_study"
@@ -108,10 +108,10 @@ def main() -> None:
     spreads: dict[str, dict[int, float]] = {"demonstrations": {}}
     for row, frame in enumerate(frames):
         demos = neighbour_chunks(obs, actions, episode_ends, frame, NEIGHBOURS, HORIZON)[0] + obs[frame, :2]
-        draw(axes[row, 0], images[row], demos, f"{NEIGHBOURS} nearest demonstrations" * (row == 0), "tab:green")
+        title = f"{NEIGHBOURS} nearest demonstrations" if row == 0 else None
+        draw(axes[row, 0], images[row], demos, title, "tab:green")
         spreads["demonstrations"][frame] = spread(demos)
-        episode = int(np.searchsorted(episode_ends, frame, side="right"))
-        axes[row, 0].set_ylabel(f"frame {frame} (episode {episode})", fontsize=8)
+        axes[row, 0].set_ylabel(f"frame {frame} (episode {episode_of(episode_ends, frame)})", fontsize=8)
     for col, setting in enumerate(shown, start=1):
         policy, pre, post = load(setting, args.step)
         spreads[setting] = {}

@@ -21,6 +21,8 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from lerobot_flowpolicies.study import settings
@@ -89,6 +91,16 @@ def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: lis
         commit([info_path], f"Push-T study: trained {run} to step {to_step}")
 
 
+@contextmanager
+def paused(trainer: subprocess.Popen) -> Iterator[None]:
+    """Hold the trainer stopped (SIGSTOP) for the block, and continue it (SIGCONT) however the block ends."""
+    trainer.send_signal(signal.SIGSTOP)
+    try:
+        yield
+    finally:
+        trainer.send_signal(signal.SIGCONT)
+
+
 def train_and_evaluate(run: str, steps: int, points: list[tuple[int, int]], git_commit: bool) -> None:
     """Train `run` to `steps` (resuming from its last checkpoint) and evaluate every setting of it at each
     (step, n_episodes) point as soon as that checkpoint exists, with the trainer paused (SIGSTOP) meanwhile:
@@ -137,21 +149,17 @@ def train_and_evaluate(run: str, steps: int, points: list[tuple[int, int]], git_
                 if PAUSE.exists():
                     paused_at = time.perf_counter()
                     print(f"[study] paused while {PAUSE} exists", flush=True)
-                    trainer.send_signal(signal.SIGSTOP)
-                    while PAUSE.exists():
-                        time.sleep(5)
-                    trainer.send_signal(signal.SIGCONT)
+                    with paused(trainer):
+                        while PAUSE.exists():
+                            time.sleep(5)
                     active_since += time.perf_counter() - paused_at
                     print(f"[study] resumed after {time.perf_counter() - paused_at:.0f} s", flush=True)
                 step = saved_step(run)
                 if step > recorded:
                     record_segment(run, recorded, step, time.perf_counter() - active_since, cmd, git_commit)
                     recorded = step
-                    trainer.send_signal(signal.SIGSTOP)
-                    try:
+                    with paused(trainer):
                         evaluate_ready()
-                    finally:
-                        trainer.send_signal(signal.SIGCONT)
                     active_since = time.perf_counter()
         finally:
             if trainer.poll() is None:

@@ -5,6 +5,11 @@ import numpy as np
 from scipy.cluster.vq import kmeans2
 
 
+def episode_of(episode_ends: np.ndarray, frames: np.ndarray | int) -> np.ndarray | int:
+    """The episode index of each frame, given each episode's exclusive end index (E,)."""
+    return np.searchsorted(episode_ends, frames, side="right")
+
+
 def neighbour_chunks(
     obs: np.ndarray, actions: np.ndarray, episode_ends: np.ndarray, frame: int, k: int, horizon: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -21,7 +26,7 @@ def neighbour_chunks(
     starts = np.concatenate([[0], episode_ends[:-1]])
     last = episode_ends - horizon  # a chunk must fit in its episode
     dist = np.linalg.norm(obs - obs[frame], axis=1)
-    episode = np.searchsorted(episode_ends, frame, side="right")
+    episode = episode_of(episode_ends, frame)
     best = np.array([s + np.argmin(dist[s : max(e, s + 1)]) for s, e in zip(starts, last, strict=True)])
     order = np.argsort(dist[best])
     chosen = best[order[order != episode][:k]]
@@ -58,12 +63,15 @@ def find_split_states(
     candidates = np.arange(0, len(obs), stride)
     found = [neighbour_chunks(obs, actions, episode_ends, f, k, horizon) for f in candidates]
     closeness = np.array([d.mean() for _, d in found])
-    scores = np.array([split_score(c, k // 4) if d.mean() <= np.median(closeness) else 0.0 for c, d in found])
-    episodes = np.searchsorted(episode_ends, candidates, side="right")
+    close_enough = closeness <= np.median(closeness)
+    scores = np.array([split_score(c, k // 4) if ok else 0.0 for (c, _), ok in zip(found, close_enough, strict=True)])
+    episodes = episode_of(episode_ends, candidates)
     picked: list[int] = []
+    picked_episodes: set[int] = set()
     for i in np.argsort(-scores):
         if scores[i] == 0 or len(picked) == n_states:
             break
-        if episodes[i] not in {np.searchsorted(episode_ends, p, side="right") for p in picked}:
+        if episodes[i] not in picked_episodes:
             picked.append(int(candidates[i]))
+            picked_episodes.add(int(episodes[i]))
     return picked
