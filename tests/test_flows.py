@@ -128,6 +128,24 @@ def test_meanflow_jvp_matches_finite_differences():
     assert not u_target.requires_grad and u.requires_grad
 
 
+def test_meanflow_target_on_a_mixed_batch_matches_a_full_batch_jvp():
+    # Samples with t_end = t get v; the others a jvp on their own rows, with the condition sliced alike.
+    net = torch.nn.Sequential(torch.nn.Linear(7, 32), torch.nn.Tanh(), torch.nn.Linear(32, 2)).double()
+    u_fn = lambda z, t, e, c: net(torch.cat([z, t[:, None], e[:, None], c], dim=1))  # noqa: E731
+    g = torch.Generator().manual_seed(1)
+    z, v, cond = (torch.randn(6, n, generator=g, dtype=torch.float64) for n in (2, 2, 3))
+    t = torch.tensor([0.1, 0.2, 0.3, 0.4, 0.5, 0.6], dtype=torch.float64)
+    t_end = torch.tensor([0.1, 0.9, 0.3, 0.8, 0.5, 1.0], dtype=torch.float64)
+    u, u_target = meanflow_target(u_fn, z, t, t_end, v, condition=cond)
+    full, du_dt = torch.func.jvp(
+        lambda z_, t_, e_: u_fn(z_, t_, e_, cond), (z, t, t_end), (v, torch.ones_like(t), torch.zeros_like(t))
+    )
+    torch.testing.assert_close(u, full)
+    torch.testing.assert_close(u_target, v + (t_end - t)[:, None] * du_dt)
+    torch.testing.assert_close(u_target[::2], v[::2])
+    assert u.requires_grad and not u_target.requires_grad
+
+
 def test_meanflow_target_is_exact_for_a_true_average_velocity():
     # Straight paths with a constant velocity c: the average velocity over any interval is c,
     # so the MeanFlow identity gives u_target = v = c.

@@ -20,23 +20,42 @@ from lerobot_flowpolicies.flows.paths import broadcast_time
 
 
 def meanflow_target(
-    average_velocity: Callable[[Tensor, Tensor, Tensor], Tensor],
+    average_velocity: Callable[..., Tensor],
     z: Tensor,
     t: Tensor,
     t_end: Tensor,
     v: Tensor,
+    condition: Tensor | None = None,
 ) -> tuple[Tensor, Tensor]:
     """The prediction u(z, t, t_end) (with its graph) and the stop-gradient target.
 
+    The target is detached, so du/dt needs no graph; and where t_end = t it is v itself. The jvp therefore
+    runs without a graph on the samples with t_end > t alone: a training step costs one forward and backward
+    plus a graph-free jvp on that share of the batch (25% by the paper's default), not a jvp with graph
+    on all of it. Every sample must be computed independently of the others (no batch statistics).
+
     Args:
-        average_velocity: the network, (z (B, ...), t (B,), t_end (B,)) -> (B, ...).
+        average_velocity: the network, (z (B, ...), t (B,), t_end (B,)[, condition (B, ...)]) -> (B, ...).
         z: (B, ...) points on the path at time t. t, t_end: (B,). v: (B, ...) the path velocity.
+        condition: (B, ...) passed on to the network, sliced with the batch; None for an unconditional one.
     Returns:
         u: (B, ...), differentiable w.r.t. the network's parameters; u_target: (B, ...), detached.
     """
-    u, du_dt = torch.func.jvp(average_velocity, (z, t, t_end), (v, torch.ones_like(t), torch.zeros_like(t_end)))
-    u_target = v + broadcast_time(t_end - t, v) * du_dt
-    return u, u_target.detach()
+    context = () if condition is None else (condition,)
+    u = average_velocity(z, t, t_end, *context)
+    u_target = v.detach().clone()
+    moving = t_end > t
+    if bool(moving.any()):
+        t_m, t_end_m, v_m = t[moving], t_end[moving], v[moving].detach()
+        sub_context = tuple(c[moving].detach() for c in context)
+        with torch.no_grad():
+            _, du_dt = torch.func.jvp(
+                lambda z_, t_, e_: average_velocity(z_, t_, e_, *sub_context),
+                (z[moving].detach(), t_m, t_end_m),
+                (v_m, torch.ones_like(t_m), torch.zeros_like(t_end_m)),
+            )
+        u_target[moving] = v_m + broadcast_time(t_end_m - t_m, v_m) * du_dt
+    return u, u_target
 
 
 def meanflow_loss(

@@ -73,7 +73,7 @@ class MeanflowUnetModel(UnetChunkModel):
             logit_normal_std=self.config.logit_normal_std,
         )
         z, v = linear_path(x0, x1, t)
-        u, u_target = meanflow_target(lambda z_, t_, e_: self.average_velocity(z_, t_, e_, global_cond), z, t, t_end, v)
+        u, u_target = meanflow_target(self.average_velocity, z, t, t_end, v, condition=global_cond)
         return meanflow_loss(u, u_target, self.config.adaptive_weight_power, mask=self.padding_mask(batch))
 
 
