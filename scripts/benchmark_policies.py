@@ -4,7 +4,7 @@
 
 All settings use the CPU keypoint config (configs/pusht_keypoints_cpu.json: UNet (64, 128, 256), batch 64)
 on the local Push-T keypoint dataset. Speed does not depend on the weights, so policies are built fresh
-(the reflow teacher is a fresh flow_unet). Train step: preprocessor + forward + backward + Adam on a batch
+(the reflow pairs table is random). Train step: preprocessor + forward + backward + Adam on a batch
 of real windows (data loading excluded). Latency: `predict_action_chunk` at batch 1, median of `--calls`
 calls. NFE: UNet calls per chunk, counted by a forward hook on the UNet (so LeRobot's diffusion is counted
 the same way). Writes report/results/benchmark_cpu.{json,md}.
@@ -25,6 +25,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 from torch.utils.data import default_collate
 
 import lerobot_flowpolicies  # noqa: F401
+from lerobot_flowpolicies.flow_unet.reflow_pairs import save_reflow_pairs
 from lerobot_flowpolicies.study.settings import SETTINGS, TRAININGS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -57,15 +58,18 @@ def main() -> None:
         delta_timestamps=delta | {"action": [i / fps for i in probe.action_delta_indices]},
     )
     windows = [dataset[i] for i in torch.randperm(len(dataset))[: 64 * 4].tolist()]
-    teacher_dir = Path(tempfile.mkdtemp()) / "teacher"
-    make_policy(policy_config("flow_unet", {}), ds_meta=dataset.meta).save_pretrained(teacher_dir)
+    shape = (dataset.num_frames, 4, probe.horizon, dataset.meta.features["action"]["shape"][0])
+    pairs = save_reflow_pairs(
+        torch.randn(shape),
+        torch.randn(shape),
+        {"horizon": probe.horizon, "n_obs_steps": probe.n_obs_steps},
+        Path(tempfile.mkdtemp()) / "pairs.safetensors",
+    )
 
     rows = []
     for setting, (run, eval_overrides) in SETTINGS.items():
         policy_type, train_overrides = TRAININGS[run]
-        overrides = {
-            k: (str(teacher_dir) if v == "{teacher}" else v) for k, v in (train_overrides | eval_overrides).items()
-        }
+        overrides = {k: (str(pairs) if v == "{pairs}" else v) for k, v in (train_overrides | eval_overrides).items()}
         cfg = policy_config(policy_type, overrides)
         policy = make_policy(cfg, ds_meta=dataset.meta)
         pre, _ = make_pre_post_processors(cfg, dataset_stats=dataset.meta.stats)

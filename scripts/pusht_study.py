@@ -11,6 +11,11 @@ all, as soon as that checkpoint exists, with the trainer paused meanwhile; its r
 command, git revision) is written to report/results/pusht/<setting>/step_<N>.json and committed with
 --git-commit. Whatever exists is skipped. `touch outputs/pusht_study/PAUSE` pauses training (not counted in
 its wall time) until the file is removed.
+
+Reflow draws its fixed pairs (`lerobot-flowpolicies-reflow-pairs`, timed as part of its training) from the
+flow_unet run's final checkpoint, which is not in git: where neither exists, flow_unet is retrained first
+(its recorded cost and results are kept). An equal-wall-time run (`settings.EQUAL_WALL`) trains for the steps
+that report/results/benchmark_cpu.json's step times give it.
 """
 
 import argparse
@@ -27,7 +32,7 @@ from pathlib import Path
 
 from lerobot_flowpolicies.study import settings
 from lerobot_flowpolicies.study.media import video_to_gif
-from lerobot_flowpolicies.study.settings import SETTINGS, TRAININGS, policy_flags
+from lerobot_flowpolicies.study.settings import REFLOW_TEACHER, SETTINGS, TRAININGS, policy_flags, run_steps
 from lerobot_flowpolicies.study.train import parse_train_log
 
 REPO = Path(__file__).resolve().parents[1]
@@ -35,6 +40,8 @@ RESULTS = REPO / "report/results/pusht"
 GIFS = REPO / "report/gifs"
 WORK = REPO / "outputs/pusht_study"
 PAUSE = WORK / "PAUSE"
+REFLOW_PAIRS = WORK / "reflow_pairs.safetensors"
+DATASET = json.loads((REPO / "configs/pusht_keypoints_cpu.json").read_text())["dataset"]["repo_id"]
 EVAL_SEED = 100_000
 BIN = Path(sys.executable).parent
 
@@ -63,6 +70,8 @@ def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: lis
     report/results/pusht/train_<run>.json, so that a run cut off between sessions keeps its cost."""
     info_path = RESULTS / f"train_{run}.json"
     info = json.loads(info_path.read_text()) if info_path.exists() else {"run": run, "segments": []}
+    if to_step <= info.get("steps_done", 0):  # retrained (as a reflow teacher): keep the first run's cost
+        return
     log = parse_train_log((WORK / f"{run}.log").read_text())
     logged = [r for r in log if from_step < r["step"] <= to_step]
     info["segments"].append(
@@ -79,7 +88,7 @@ def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: lis
     )
     done = sum(s["to_step"] - s["from_step"] for s in info["segments"])
     info["steps_done"] = done
-    info["wall_s"] = sum(s["wall_s"] for s in info["segments"])
+    info["wall_s"] = sum(s["wall_s"] for s in info["segments"]) + info.get("reflow_pairs", {}).get("wall_s", 0)
     info["steps_per_s"] = done / info["wall_s"]
     info["logged_steps_per_s"] = done / sum(
         s["logged_step_s"] * (s["to_step"] - s["from_step"]) for s in info["segments"]
@@ -89,6 +98,33 @@ def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: lis
     info_path.write_text(json.dumps(info, indent=1))
     if git_commit:
         commit([info_path], f"Push-T study: trained {run} to step {to_step}")
+
+
+def draw_reflow_pairs(run: str, steps: int, git_commit: bool) -> None:
+    """Draw the reflow pairs table from the teacher's final checkpoint, and record its wall time as part of
+    `run`'s training cost (report/results/pusht/train_<run>.json)."""
+    cmd = [
+        str(BIN / "lerobot-flowpolicies-reflow-pairs"),
+        f"--teacher={checkpoint(REFLOW_TEACHER, steps)}",
+        f"--repo-id={DATASET}",
+        f"--output={REFLOW_PAIRS}",
+    ]
+    print(f"[study] drawing reflow pairs: {' '.join(cmd)}", flush=True)
+    start = time.perf_counter()
+    with open(WORK / "reflow_pairs.log", "w") as log:
+        subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+    info_path = RESULTS / f"train_{run}.json"
+    info = {"run": run, "segments": [], "wall_s": time.perf_counter() - start}
+    info["reflow_pairs"] = {
+        "wall_s": info["wall_s"],
+        "command": " ".join(cmd),
+        "git_revision": git_revision(),
+        "machine": "2 CPU cores (no GPU)",
+    }
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    info_path.write_text(json.dumps(info, indent=1))
+    if git_commit:
+        commit([info_path], f"Push-T study: reflow pairs for {run} drawn in {info['wall_s'] / 60:.0f} min")
 
 
 @contextmanager
@@ -101,11 +137,27 @@ def paused(trainer: subprocess.Popen) -> Iterator[None]:
         trainer.send_signal(signal.SIGCONT)
 
 
-def train_and_evaluate(run: str, steps: int, points: list[tuple[int, int]], git_commit: bool) -> None:
+def evaluation_points(steps: int) -> list[tuple[int, int]]:
+    """(step, n_episodes): 50 episodes at 25% and 50% of the run's steps, 100 at the end."""
+    return [(steps // 4, 50), (steps // 2, 50), (steps, 100)]
+
+
+def results_missing(run: str, steps: int) -> bool:
+    return any(
+        not (RESULTS / setting / f"step_{step:06d}.json").exists()
+        for setting, (r, _) in SETTINGS.items()
+        if r == run
+        for step, _ in evaluation_points(steps)
+    )
+
+
+def train_and_evaluate(run: str, steps: int, budget: int, git_commit: bool) -> None:
     """Train `run` to `steps` (resuming from its last checkpoint) and evaluate every setting of it at each
-    (step, n_episodes) point as soon as that checkpoint exists, with the trainer paused (SIGSTOP) meanwhile:
-    the two never share the cores, and results arrive during training."""
+    evaluation point as soon as that checkpoint exists, with the trainer paused (SIGSTOP) meanwhile:
+    the two never share the cores, and results arrive during training. `budget` is the study's step budget
+    (the reflow teacher's final step)."""
     settings_of_run = [s for s, (r, _) in SETTINGS.items() if r == run]
+    points = evaluation_points(steps)
 
     def evaluate_ready() -> None:
         for step, n in points:
@@ -125,14 +177,15 @@ def train_and_evaluate(run: str, steps: int, points: list[tuple[int, int]], git_
         else:
             shutil.rmtree(out, ignore_errors=True)
             policy_type, overrides = TRAININGS[run]
-            teacher = str(checkpoint("flow_unet", steps))
+            if "{pairs}" in overrides.values() and not REFLOW_PAIRS.exists():
+                draw_reflow_pairs(run, budget, git_commit)
             cmd = [
                 sys.executable,
                 "-m",
                 "lerobot_flowpolicies.study.train",
                 f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
                 f"--policy.type={policy_type}",
-                *policy_flags({k: str(v).format(teacher=teacher) for k, v in overrides.items()}),
+                *policy_flags({k: str(v).format(pairs=REFLOW_PAIRS) for k, v in overrides.items()}),
                 f"--steps={steps}",
                 f"--save_freq={steps // 4}",
                 "--seed=1000",
@@ -240,9 +293,20 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--git-commit", action="store_true", help="commit each result file as it is written")
     args = parser.parse_args()
-    points = [(args.steps // 4, 50), (args.steps // 2, 50), (args.steps, 100)]
-    for run in args.policies:
-        train_and_evaluate(run, args.steps, points, args.git_commit)
+    benchmark_path = REPO / "report/results/benchmark_cpu.json"
+    benchmark = json.loads(benchmark_path.read_text()) if benchmark_path.exists() else {"rows": []}
+    runs = list(args.policies)
+    reflow_runs = [run for run in runs if "{pairs}" in TRAININGS[run][1].values()]
+    # a reflow run with neither checkpoints nor pairs yet needs its teacher's final checkpoint
+    needs_teacher = not REFLOW_PAIRS.exists() and any(
+        results_missing(run, args.steps) and saved_step(run) == 0 for run in reflow_runs
+    )
+    if needs_teacher and REFLOW_TEACHER not in runs:
+        runs.insert(runs.index(reflow_runs[0]), REFLOW_TEACHER)
+    for run in runs:
+        steps = run_steps(run, args.steps, benchmark)
+        if results_missing(run, steps) or (run == REFLOW_TEACHER and needs_teacher):
+            train_and_evaluate(run, steps, args.steps, args.git_commit)
 
 
 if __name__ == "__main__":

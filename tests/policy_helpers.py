@@ -8,6 +8,7 @@ from lerobot.policies.factory import get_policy_class
 import lerobot_flowpolicies  # noqa: F401  (registers the policy types)
 
 HORIZON, N_OBS = 8, 2
+FORK_FRAMES = 64
 FEATURES = {
     "observation.state": PolicyFeature(FeatureType.STATE, (2,)),
     "observation.environment_state": PolicyFeature(FeatureType.ENV, (4,)),
@@ -44,7 +45,9 @@ def fork_batch(batch_size: int, generator: torch.Generator | None = None) -> dic
     sign = torch.randint(0, 2, (batch_size,), generator=generator).float() * 2 - 1
     ramp = torch.linspace(0.2, 0.9, HORIZON)
     action = sign[:, None, None] * torch.stack([ramp, ramp], dim=-1)
-    return {**obs, "action": action, "action_is_pad": torch.zeros(batch_size, HORIZON, dtype=torch.bool)}
+    pad = torch.zeros(batch_size, HORIZON, dtype=torch.bool)
+    index = torch.arange(batch_size) % FORK_FRAMES  # frame indices, as a dataset of FORK_FRAMES frames gives them
+    return {**obs, "action": action, "action_is_pad": pad, "index": index}
 
 
 def branch_chunk() -> torch.Tensor:

@@ -90,3 +90,51 @@ def test_reflow_trains_from_a_flow_checkpoint_and_evaluates(tiny_pusht, tmp_path
         assert set(s.keys()) == set(t.keys())
     overall = eval_one_episode(student, tmp_path / "eval")
     assert overall["n_episodes"] == 1
+
+
+def test_reflow_pairs_hold_the_teachers_solution_for_each_frame_and_train_a_student(tiny_pusht, tmp_path):
+    import torch
+    from lerobot.datasets.factory import resolve_delta_timestamps
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.policies.factory import make_pre_post_processors
+    from torch.utils.data import default_collate
+
+    from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
+    from lerobot_flowpolicies.flow_unet.reflow_pairs import load_reflow_pairs
+
+    teacher = train_tiny("flow_unet", tiny_pusht.root, tmp_path / "teacher")
+    pairs = tmp_path / "pairs.safetensors"
+    run(
+        str(BIN / "lerobot-flowpolicies-reflow-pairs"),
+        f"--teacher={teacher}",
+        f"--repo-id={tiny_pusht.repo_id}",
+        f"--root={tiny_pusht.root}",
+        f"--output={pairs}",
+        "--pairs-per-frame=2",
+        "--num-steps=2",
+        "--batch-size=64",
+    )
+    noise, action = load_reflow_pairs(pairs)
+    assert noise.shape == action.shape == (tiny_pusht.num_frames, 2, 16, 2)
+    # frame i's pairs: the teacher's 2-step solution from each noise chunk, for frame i's observation window
+    policy = FlowUnetPolicy.from_pretrained(teacher).eval()
+    policy.config.num_inference_steps = 2
+    preprocessor, _ = make_pre_post_processors(policy.config, pretrained_path=str(teacher))
+    dataset = LeRobotDataset(
+        tiny_pusht.repo_id,
+        root=tiny_pusht.root,
+        delta_timestamps=resolve_delta_timestamps(policy.config, tiny_pusht.meta),
+    )
+    for i in (0, 57, tiny_pusht.num_frames - 1):
+        with torch.no_grad():
+            cond = policy.diffusion._prepare_global_conditioning(preprocessor(default_collate([dataset[i]])))
+            expected = policy.diffusion.conditional_sample(2, global_cond=cond.expand(2, -1), noise=noise[i])
+        torch.testing.assert_close(action[i], expected, rtol=1e-4, atol=1e-5)
+    student = train_tiny(
+        "flow_unet",
+        tiny_pusht.root,
+        tmp_path / "student",
+        f"--policy.reflow_pairs_path={pairs}",
+        "--policy.num_inference_steps=1",
+    )
+    assert eval_one_episode(student, tmp_path / "eval")["n_episodes"] == 1

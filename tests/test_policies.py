@@ -1,9 +1,20 @@
 import pytest
 import torch
 from lerobot.policies.factory import get_policy_class
-from policy_helpers import branch_chunk, fork_batch, sample_chunks, tiny_config, tiny_policy, train
+from policy_helpers import (
+    FORK_FRAMES,
+    HORIZON,
+    N_OBS,
+    branch_chunk,
+    fork_batch,
+    sample_chunks,
+    tiny_config,
+    tiny_policy,
+    train,
+)
 
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
+from lerobot_flowpolicies.flow_unet.reflow_pairs import save_reflow_pairs
 from lerobot_flowpolicies.flows import euler
 
 POLICY_TYPES = ("regression_unet", "flow_unet", "meanflow_unet")
@@ -148,28 +159,33 @@ def test_reflow_teacher_must_be_a_flow_unet_of_the_same_shape(tmp_path):
         tiny_config("flow_unet", reflow_teacher_path=str(tmp_path / "long"))
 
 
-def test_reflow_student_learns_the_teachers_straight_paths(tmp_path):
+@pytest.mark.parametrize("coupling", ["online_teacher", "fixed_pairs"])
+def test_reflow_student_learns_the_teachers_straight_paths(coupling, tmp_path):
     teacher = tiny_policy("flow_unet", num_inference_steps=10)
     train(teacher, 400)
-    teacher.save_pretrained(tmp_path / "teacher")
-    student = tiny_policy(
-        "flow_unet",
-        seed=1,
-        num_inference_steps=1,
-        reflow_teacher_path=str(tmp_path / "teacher"),
-        reflow_teacher_steps=10,
-    )
+    if coupling == "online_teacher":
+        teacher.save_pretrained(tmp_path / "teacher")
+        source = {"reflow_teacher_path": str(tmp_path / "teacher"), "reflow_teacher_steps": 10}
+    else:  # 4 pairs for each of the fork's frames, drawn once
+        noise = torch.randn(FORK_FRAMES * 4, HORIZON, 2, generator=torch.Generator().manual_seed(5))
+        with torch.no_grad():
+            action = teacher.diffusion.teacher_actions(fork_batch(len(noise)), noise, 10)
+        table = [x.unflatten(0, (FORK_FRAMES, 4)) for x in (noise, action)]
+        pairs = save_reflow_pairs(*table, {"horizon": HORIZON, "n_obs_steps": N_OBS}, tmp_path / "pairs.safetensors")
+        source = {"reflow_pairs_path": str(pairs)}
+    student = tiny_policy("flow_unet", seed=1, num_inference_steps=1, **source)
     train(student, 300)
     assert not any(name.startswith("_reflow") for name, _ in student.named_modules())
     assert all(not k.startswith("_reflow") for k in student.state_dict())
-    teacher_model = student.diffusion.reflow_teacher()
-    assert not teacher_model.training and not any(p.requires_grad for p in teacher_model.parameters())
-    # One student step reproduces the teacher's 10-step ODE map from the same noise far better than the
+    if coupling == "online_teacher":
+        teacher_model = student.diffusion.reflow_teacher()
+        assert not teacher_model.training and not any(p.requires_grad for p in teacher_model.parameters())
+    # From fresh noise, one student step reproduces the teacher's 10-step ODE map far better than the
     # teacher's own single step does, and so lands nearer the demonstrated branches.
     batch = fork_batch(128)
-    noise = torch.randn(128, 8, 2, generator=torch.Generator().manual_seed(3))
+    noise = torch.randn(128, HORIZON, 2, generator=torch.Generator().manual_seed(3))
     with torch.no_grad():
-        target = teacher_model.diffusion.teacher_actions(batch, noise, 10)
+        target = teacher.diffusion.teacher_actions(batch, noise, 10)
     teacher.config.num_inference_steps = 1
     student_one, teacher_one = sample_chunks(student, 128, seed=3), sample_chunks(teacher, 128, seed=3)
     err_student = (student_one - target).pow(2).mean(dim=(1, 2)).sqrt().median()
@@ -179,6 +195,23 @@ def test_reflow_student_learns_the_teachers_straight_paths(tmp_path):
     )
     assert err_student < 0.35 * err_teacher
     assert float(branch_distances(student_one)[0].mean()) < 0.6 * float(branch_distances(teacher_one)[0].mean())
+
+
+def test_reflow_pairs_are_read_by_frame_index(tmp_path):
+    noise, action = torch.randn(5, 2, HORIZON, 2), torch.randn(5, 2, HORIZON, 2)
+    pairs = save_reflow_pairs(noise, action, {"horizon": HORIZON, "n_obs_steps": N_OBS}, tmp_path / "p.safetensors")
+    model = tiny_policy("flow_unet", reflow_pairs_path=str(pairs)).diffusion
+    index = torch.tensor([4, 0, 4, 2, 2, 2])
+    x0, x1 = model.reflow_pair(index)
+    for i, frame in enumerate(index.tolist()):
+        (k,) = [k for k in range(2) if torch.equal(noise[frame, k], x0[i])]
+        torch.testing.assert_close(x1[i], action[frame, k])
+    with pytest.raises(IndexError, match="outside the reflow pairs' 5 frames"):
+        model.reflow_pair(torch.tensor([5]))
+    with pytest.raises(ValueError, match="horizon=8, the student 16"):
+        tiny_config("flow_unet", horizon=16, reflow_pairs_path=str(pairs))
+    with pytest.raises(ValueError, match="Set one of"):
+        tiny_config("flow_unet", reflow_pairs_path=str(pairs), reflow_teacher_path=str(tmp_path))
 
 
 def test_every_policy_type_is_a_lerobot_diffusion_policy_with_our_model():

@@ -5,6 +5,7 @@ from pathlib import Path
 from lerobot.configs.policies import PreTrainedConfig
 
 from lerobot_flowpolicies.common.configuration_unet_policy import GenerativeUnetConfig
+from lerobot_flowpolicies.flow_unet.reflow_pairs import pairs_metadata
 from lerobot_flowpolicies.flows import COUPLINGS
 
 # The teacher's fields that must equal the student's for its actions to be valid training targets.
@@ -36,19 +37,36 @@ class FlowUnetConfig(GenerativeUnetConfig):
             observation (`reflow_teacher_steps` Euler steps), and the student learns that straight path
             (Liu et al. 2023, reflow). The teacher is frozen, in eval mode, and never part of the
             student's parameters or checkpoint.
+        reflow_pairs_path: instead of an online teacher, a table of (noise, teacher ODE solution) pairs for
+            every frame of the training dataset, drawn once by `lerobot-flowpolicies-reflow-pairs` (Liu et
+            al.'s fixed coupling); each training window takes one of its frame's pairs at random, and a step
+            costs what a flow-matching step does.
     """
 
     num_inference_steps: int | None = 10
     coupling: str = "independent"
     reflow_teacher_path: str | None = None
     reflow_teacher_steps: int = 10
+    reflow_pairs_path: str | None = None
 
     def __post_init__(self):
         super().__post_init__()
         if self.coupling not in COUPLINGS:
             raise ValueError(f"Unknown coupling {self.coupling!r}; choose one of {COUPLINGS}")
+        if self.reflow_teacher_path is not None and self.reflow_pairs_path is not None:
+            raise ValueError("Set one of reflow_teacher_path (online teacher) and reflow_pairs_path (fixed pairs)")
         if self.reflow_teacher_path is not None:
             self._check_reflow_teacher()
+        if self.reflow_pairs_path is not None:
+            self._check_reflow_pairs()
+
+    def _check_reflow_pairs(self) -> None:
+        if not Path(self.reflow_pairs_path).is_file():
+            raise ValueError(f"reflow_pairs_path={self.reflow_pairs_path!r} is not a file")
+        pairs = pairs_metadata(self.reflow_pairs_path)
+        for name in ("horizon", "n_obs_steps"):
+            if pairs[name] != getattr(self, name):
+                raise ValueError(f"Reflow pairs have {name}={pairs[name]}, the student {getattr(self, name)}")
 
     def _check_reflow_teacher(self) -> None:
         if self.reflow_teacher_steps < 1:

@@ -1,7 +1,8 @@
 """Flow-matching policy: the UNet is a velocity field, actions are its Euler ODE solution from noise.
 
-Training (Lipman et al. 2023, Alg. 1): x0 ~ N(0, I), x1 = action chunk (or the reflow teacher's ODE
-solution from x0), a coupling between them, t ~ p(t), x_t = (1 - t) x0 + t x1, loss ||v(x_t, t | o) - (x1 - x0)||^2.
+Training (Lipman et al. 2023, Alg. 1): x0 ~ N(0, I), x1 = action chunk, a coupling between them (for reflow,
+x1 is the teacher's ODE solution from x0: online, or a pair drawn once, see `reflow_pairs`), t ~ p(t),
+x_t = (1 - t) x0 + t x1, loss ||v(x_t, t | o) - (x1 - x0)||^2.
 Inference (Alg. 2): K Euler steps from x0 ~ N(0, I).
 """
 
@@ -11,6 +12,7 @@ from torch import Tensor
 
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkModel, UnetChunkPolicy
 from lerobot_flowpolicies.flow_unet.configuration_flow_unet import REFLOW_MATCHING_FIELDS, FlowUnetConfig
+from lerobot_flowpolicies.flow_unet.reflow_pairs import load_reflow_pairs
 from lerobot_flowpolicies.flows import couple, euler, linear_path, sample_time
 
 
@@ -32,7 +34,9 @@ class FlowUnetModel(UnetChunkModel):
         global_cond = self._prepare_global_conditioning(batch)
         x1 = batch[ACTION]
         x0 = torch.randn_like(x1)
-        if self.config.reflow_teacher_path is not None:
+        if self.config.reflow_pairs_path is not None:
+            x0, x1 = self.reflow_pair(batch["index"])
+        elif self.config.reflow_teacher_path is not None:
             x1 = self.reflow_teacher().diffusion.teacher_actions(batch, x0, self.config.reflow_teacher_steps)
         else:
             x0 = couple(x0, x1, self.config.coupling)
@@ -44,6 +48,20 @@ class FlowUnetModel(UnetChunkModel):
     def teacher_actions(self, batch: dict[str, Tensor], x0: Tensor, num_steps: int) -> Tensor:
         """As a reflow teacher: the ODE solution from x0 (B, horizon, action_dim) for the batch's observations."""
         return self.solve(x0, self._prepare_global_conditioning(batch), num_steps)
+
+    def reflow_pair(self, index: Tensor) -> tuple[Tensor, Tensor]:
+        """(x0, x1), each (B, horizon, action_dim): for each frame index (B,), one of its pairs in the
+        `reflow_pairs_path` table, at random. The table is loaded on first use and kept out of the module tree."""
+        pairs = self.__dict__.get("_reflow_pairs")
+        if pairs is None:
+            pairs = self.__dict__["_reflow_pairs"] = load_reflow_pairs(self.config.reflow_pairs_path)
+        noise, action = pairs
+        if int(index.max()) >= len(noise):
+            raise IndexError(f"Frame index {int(index.max())} is outside the reflow pairs' {len(noise)} frames")
+        index = index.cpu()
+        choice = torch.randint(noise.shape[1], index.shape)
+        device = next(self.parameters()).device
+        return noise[index, choice].to(device), action[index, choice].to(device)
 
     def reflow_teacher(self) -> "FlowUnetPolicy":
         """The frozen teacher, loaded on first use (so evaluating a reflowed student never needs it).
