@@ -1,6 +1,7 @@
 """Sampled action chunks of every trained policy over the rendered Push-T frame, where demonstrations split.
 
-    python scripts/pusht_multimodality.py [--frames F ...] [--samples 64] [--step 20000]
+    python scripts/pusht_multimodality.py [--settings S ...] [--figure PNG] [--frames F ...] [--samples 64]
+                                          [--step 20000]
 
 The states (rows) are dataset frames where the human demonstrations split (`study/split_states.py`): among
 the 16 other episodes' nearest states (keypoints + agent position), the next 8 actions fall most cleanly
@@ -9,7 +10,10 @@ next column draws 64 chunks (the 8 executed actions) that a policy setting with 
 outputs/pusht_study/ samples for the same observation. Regression's chunks coincide; a generative policy
 that learned the split covers both groups. Each panel is labelled with the spread of the chunks' last
 actions (RMS distance to their mean, pixels of the 512 x 512 workspace). Writes
-report/figures/pusht_multimodality.png and report/results/pusht_multimodality.json (frames, spreads).
+report/figures/pusht_multimodality.png (or --figure) and report/results/pusht_multimodality.json (frames,
+spreads; settings not drawn this time keep theirs). The sampled chunks are kept in
+report/results/pusht_multimodality_chunks.npz, so that a setting whose checkpoint is gone (they are not kept
+between sessions) is drawn again from its saved samples. Each setting's samples are seeded alike.
 """
 
 import argparse
@@ -34,6 +38,8 @@ from lerobot_flowpolicies.study.split_states import episode_of, find_split_state
 
 REPO = Path(__file__).resolve().parents[1]
 WORK = REPO / "outputs/pusht_study"
+SPREADS = REPO / "report/results/pusht_multimodality.json"
+CHUNKS = REPO / "report/results/pusht_multimodality_chunks.npz"  # setting -> (frames, samples, 8, 2) pixels
 SHOWN = (
     "diffusion_ddpm100",
     "regression_unet",
@@ -73,8 +79,27 @@ def draw(ax, frame_image: np.ndarray, chunks: np.ndarray, title: str | None, col
         ax.set_title(title, fontsize=8)
 
 
+def sample_chunks(setting: str, step: int, dataset: LeRobotDataset, frames: list[int], samples: int) -> np.ndarray:
+    """(frames, samples, 8, 2) executed action chunks, pixels, that the setting's checkpoint samples for each
+    frame's observation; seeded the same for every setting."""
+    policy, pre, post = load(setting, step)
+    torch.manual_seed(0)
+    out = []
+    for frame in frames:
+        item = dataset[frame]
+        batch = {
+            k: item[k][None].expand(samples, *item[k].shape)
+            for k in ("observation.state", "observation.environment_state")
+        }
+        with torch.no_grad():
+            out.append(post(policy.predict_action_chunk(pre(batch))).numpy())
+    return np.stack(out)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--settings", nargs="+", default=list(SHOWN), choices=SHOWN, help="columns, in order")
+    parser.add_argument("--figure", type=Path, default=REPO / "report/figures/pusht_multimodality.png")
     parser.add_argument("--frames", type=int, nargs="+", help="dataset frames (default: 3 split states)")
     parser.add_argument("--samples", type=int, default=64)
     parser.add_argument("--step", type=int, default=20_000, help="the checkpoint (training step) to draw")
@@ -84,10 +109,11 @@ def main() -> None:
         help="the recorded block poses, to render the frames",
     )
     args = parser.parse_args()
-    torch.manual_seed(0)
-    shown = [s for s in SHOWN if checkpoint(WORK, SETTINGS[s][0], args.step).is_dir()]
+    saved = dict(np.load(CHUNKS)) if CHUNKS.exists() else {}
+    trained = [s for s in args.settings if checkpoint(WORK, SETTINGS[s][0], args.step).is_dir()]
+    shown = [s for s in args.settings if s in trained or s in saved]
     if not shown:
-        raise SystemExit(f"no trained checkpoint at step {args.step} under {WORK}")
+        raise SystemExit(f"no checkpoint at step {args.step} under {WORK} nor saved samples of {args.settings}")
     dataset = LeRobotDataset(
         "flowpolicies/pusht_keypoints",
         delta_timestamps={"observation.state": [-0.1, 0.0], "observation.environment_state": [-0.1, 0.0]},
@@ -96,6 +122,13 @@ def main() -> None:
     obs = np.concatenate([columns["observation.state"], columns["observation.environment_state"]], axis=1)
     actions, episode_ends = columns["action"], np.asarray(dataset.meta.episodes["dataset_to_index"])
     frames = args.frames or find_split_states(obs, actions, episode_ends, k=NEIGHBOURS, horizon=HORIZON)
+    previous = json.loads(SPREADS.read_text()) if SPREADS.exists() else {}
+    if previous and (previous["frames"], previous["step"], previous.get("samples", 64)) != (
+        frames,
+        args.step,
+        args.samples,
+    ):
+        previous, saved = {}, {}  # other states: nothing earlier applies
     recorded = load_pusht_zarr(args.zarr)["state"]  # dataset frame i is zarr frame i
     env = make_pusht_env()
     images = []
@@ -105,7 +138,7 @@ def main() -> None:
 
     n_cols = len(shown) + 1
     fig, axes = plt.subplots(len(frames), n_cols, figsize=(2.6 * n_cols, 2.7 * len(frames)), squeeze=False)
-    spreads: dict[str, dict[int, float]] = {"demonstrations": {}}
+    spreads: dict[str, dict] = previous.get("last_action_spread_px", {}) | {"demonstrations": {}}
     for row, frame in enumerate(frames):
         demos = neighbour_chunks(obs, actions, episode_ends, frame, NEIGHBOURS, HORIZON)[0] + obs[frame, :2]
         title = f"{NEIGHBOURS} nearest demonstrations" if row == 0 else None
@@ -113,28 +146,24 @@ def main() -> None:
         spreads["demonstrations"][frame] = spread(demos)
         axes[row, 0].set_ylabel(f"frame {frame} (episode {episode_of(episode_ends, frame)})", fontsize=8)
     for col, setting in enumerate(shown, start=1):
-        policy, pre, post = load(setting, args.step)
+        if setting in trained:
+            saved[setting] = sample_chunks(setting, args.step, dataset, frames, args.samples)
         spreads[setting] = {}
         for row, frame in enumerate(frames):
-            item = dataset[frame]
-            batch = {
-                k: item[k][None].expand(args.samples, *item[k].shape)
-                for k in ("observation.state", "observation.environment_state")
-            }
-            with torch.no_grad():
-                chunks = post(policy.predict_action_chunk(pre(batch))).numpy()  # (samples, 8, 2), pixels
+            chunks = saved[setting][row]
             draw(axes[row, col], images[row], chunks, setting if row == 0 else None, "tab:red")
-            spreads[setting][frame] = spread(chunks)
+            spreads[setting][str(frame)] = spread(chunks)
     fig.suptitle(
         f"Where demonstrations split: {args.samples} sampled action chunks (8 actions) per policy, same "
         f"observation, step {args.step}",
         fontsize=9,
     )
     fig.tight_layout()
-    fig.savefig(REPO / "report/figures/pusht_multimodality.png", dpi=110)
-    (REPO / "report/results/pusht_multimodality.json").write_text(
-        json.dumps({"step": args.step, "frames": frames, "last_action_spread_px": spreads}, indent=1)
-    )
+    fig.savefig(args.figure, dpi=110)
+    np.savez_compressed(CHUNKS, **saved)
+    spreads["demonstrations"] = {str(f): v for f, v in spreads["demonstrations"].items()}
+    result = {"step": args.step, "frames": frames, "samples": args.samples, "last_action_spread_px": spreads}
+    SPREADS.write_text(json.dumps(result, indent=1))
     print(json.dumps(spreads, indent=1))
 
 
