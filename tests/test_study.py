@@ -4,6 +4,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from policy_helpers import tiny_config
 
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
+from lerobot_flowpolicies.study.settings import run_steps
 from lerobot_flowpolicies.study.train import parse_train_log
 
 
@@ -50,3 +51,16 @@ def test_parse_train_log_reads_lerobot_train_lines():
         {"step": 200, "loss": 0.123, "update_s": 0.130, "data_s": 0.004},
         {"step": 1000, "loss": 0.050, "update_s": 0.120, "data_s": 0.003},
     ]
+
+
+def test_an_equal_wall_run_gets_the_steps_that_cost_the_reference_runs_wall_time():
+    bench = {
+        "rows": [
+            {"setting": "diffusion_ddpm100", "train_step_s": 0.22},
+            {"setting": "meanflow_unet_k1", "train_step_s": 0.40},
+        ]
+    }
+    assert run_steps("meanflow_unet", 20_000, bench) == 20_000
+    assert run_steps("meanflow_unet_equal_wall", 20_000, bench) == 11_000
+    with pytest.raises(ValueError, match="benchmark_policies"):
+        run_steps("meanflow_unet_equal_wall", 20_000, {"rows": []})
