@@ -98,11 +98,11 @@ def sample_chunks(setting: str, step: int, dataset: LeRobotDataset, frames: list
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--settings", nargs="+", default=list(SHOWN), choices=SHOWN, help="columns, in order")
+    parser.add_argument("--settings", nargs="+", default=list(SHOWN), choices=SETTINGS, help="columns, in order")
     parser.add_argument("--figure", type=Path, default=REPO / "report/figures/pusht_multimodality.png")
     parser.add_argument("--frames", type=int, nargs="+", help="dataset frames (default: 3 split states)")
     parser.add_argument("--samples", type=int, default=64)
-    parser.add_argument("--step", type=int, default=20_000, help="the checkpoint (training step) to draw")
+    parser.add_argument("--step", type=int, default=20_000, help="the checkpoints (training step) to sample")
     parser.add_argument(
         "--zarr",
         default=str(REPO.parent / "shared/data/pusht/pusht_cchi_v7_replay.zarr"),
@@ -123,12 +123,10 @@ def main() -> None:
     actions, episode_ends = columns["action"], np.asarray(dataset.meta.episodes["dataset_to_index"])
     frames = args.frames or find_split_states(obs, actions, episode_ends, k=NEIGHBOURS, horizon=HORIZON)
     previous = json.loads(SPREADS.read_text()) if SPREADS.exists() else {}
-    if previous and (previous["frames"], previous["step"], previous.get("samples", 64)) != (
-        frames,
-        args.step,
-        args.samples,
-    ):
+    if previous and (previous["frames"], previous.get("samples", 64)) != (frames, args.samples):
         previous, saved = {}, {}  # other states: nothing earlier applies
+    drawn_at = previous.get("steps") or {s: previous["step"] for s in previous.get("last_action_spread_px", {})}
+    drawn_at = {s: step for s, step in drawn_at.items() if s != "demonstrations"} | {s: args.step for s in trained}
     recorded = load_pusht_zarr(args.zarr)["state"]  # dataset frame i is zarr frame i
     env = make_pusht_env()
     images = []
@@ -154,15 +152,15 @@ def main() -> None:
             draw(axes[row, col], images[row], chunks, setting if row == 0 else None, "tab:red")
             spreads[setting][str(frame)] = spread(chunks)
     fig.suptitle(
-        f"Where demonstrations split: {args.samples} sampled action chunks (8 actions) per policy, same "
-        f"observation, step {args.step}",
+        f"Where demonstrations split: {args.samples} sampled action chunks\n(8 actions) per policy, same "
+        "observation, final checkpoints",
         fontsize=9,
     )
     fig.tight_layout()
     fig.savefig(args.figure, dpi=110)
     np.savez_compressed(CHUNKS, **saved)
     spreads["demonstrations"] = {str(f): v for f, v in spreads["demonstrations"].items()}
-    result = {"step": args.step, "frames": frames, "samples": args.samples, "last_action_spread_px": spreads}
+    result = {"steps": drawn_at, "frames": frames, "samples": args.samples, "last_action_spread_px": spreads}
     SPREADS.write_text(json.dumps(result, indent=1))
     print(json.dumps(spreads, indent=1))
 
