@@ -123,10 +123,9 @@ def main() -> None:
     actions, episode_ends = columns["action"], np.asarray(dataset.meta.episodes["dataset_to_index"])
     frames = args.frames or find_split_states(obs, actions, episode_ends, k=NEIGHBOURS, horizon=HORIZON)
     previous = json.loads(SPREADS.read_text()) if SPREADS.exists() else {}
-    if previous and (previous["frames"], previous.get("samples", 64)) != (frames, args.samples):
+    if previous and (previous["frames"], previous["samples"]) != (frames, args.samples):
         previous, saved = {}, {}  # other states: nothing earlier applies
-    drawn_at = previous.get("steps") or {s: previous["step"] for s in previous.get("last_action_spread_px", {})}
-    drawn_at = {s: step for s, step in drawn_at.items() if s != "demonstrations"} | {s: args.step for s in trained}
+    drawn_at = previous.get("steps", {}) | {s: args.step for s in trained}
     recorded = load_pusht_zarr(args.zarr)["state"]  # dataset frame i is zarr frame i
     env = make_pusht_env()
     images = []
@@ -141,7 +140,7 @@ def main() -> None:
         demos = neighbour_chunks(obs, actions, episode_ends, frame, NEIGHBOURS, HORIZON)[0] + obs[frame, :2]
         title = f"{NEIGHBOURS} nearest demonstrations" if row == 0 else None
         draw(axes[row, 0], images[row], demos, title, "tab:green")
-        spreads["demonstrations"][frame] = spread(demos)
+        spreads["demonstrations"][str(frame)] = spread(demos)
         axes[row, 0].set_ylabel(f"frame {frame} (episode {episode_of(episode_ends, frame)})", fontsize=8)
     for col, setting in enumerate(shown, start=1):
         if setting in trained:
@@ -159,7 +158,6 @@ def main() -> None:
     fig.tight_layout()
     fig.savefig(args.figure, dpi=110)
     np.savez_compressed(CHUNKS, **saved)
-    spreads["demonstrations"] = {str(f): v for f, v in spreads["demonstrations"].items()}
     result = {"steps": drawn_at, "frames": frames, "samples": args.samples, "last_action_spread_px": spreads}
     SPREADS.write_text(json.dumps(result, indent=1))
     print(json.dumps(spreads, indent=1))

@@ -44,6 +44,7 @@ REFLOW_PAIRS = WORK / "reflow_pairs.safetensors"
 DATASET = json.loads((REPO / "configs/pusht_keypoints_cpu.json").read_text())["dataset"]["repo_id"]
 EVAL_SEED = 100_000
 BIN = Path(sys.executable).parent
+MACHINE = "2 CPU cores (no GPU)"
 
 
 def git_revision() -> str:
@@ -53,6 +54,14 @@ def git_revision() -> str:
 def commit(paths: list[Path], message: str) -> None:
     subprocess.run(["git", "add", *map(str, paths)], cwd=REPO, check=True)
     subprocess.run(["git", "commit", "-q", "-m", message, "--", *map(str, paths)], cwd=REPO, check=False)
+
+
+def write_result(path: Path, data: dict, git_commit: bool, message: str, also: tuple[Path, ...] = ()) -> None:
+    """Write `data` as JSON to `path` and, with --git-commit, commit it (and the files `also`)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=1))
+    if git_commit:
+        commit([path, *also], message)
 
 
 def checkpoint(run: str, step: int) -> Path:
@@ -83,7 +92,7 @@ def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: lis
             # median over log intervals: robust to an interval that held a pause (SIGSTOP)
             "logged_step_s": statistics.median(r["update_s"] + r["data_s"] for r in logged),
             "git_revision": git_revision(),
-            "machine": "2 CPU cores (no GPU)",
+            "machine": MACHINE,
         }
     )
     done = sum(s["to_step"] - s["from_step"] for s in info["segments"])
@@ -94,10 +103,7 @@ def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: lis
         s["logged_step_s"] * (s["to_step"] - s["from_step"]) for s in info["segments"]
     )
     info["train_log"] = log
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    info_path.write_text(json.dumps(info, indent=1))
-    if git_commit:
-        commit([info_path], f"Push-T study: trained {run} to step {to_step}")
+    write_result(info_path, info, git_commit, f"Push-T study: trained {run} to step {to_step}")
 
 
 def draw_reflow_pairs(run: str, steps: int, git_commit: bool) -> None:
@@ -113,18 +119,14 @@ def draw_reflow_pairs(run: str, steps: int, git_commit: bool) -> None:
     start = time.perf_counter()
     with open(WORK / "reflow_pairs.log", "w") as log:
         subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
-    info_path = RESULTS / f"train_{run}.json"
-    info = {"run": run, "segments": [], "wall_s": time.perf_counter() - start}
-    info["reflow_pairs"] = {
-        "wall_s": info["wall_s"],
-        "command": " ".join(cmd),
-        "git_revision": git_revision(),
-        "machine": "2 CPU cores (no GPU)",
-    }
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    info_path.write_text(json.dumps(info, indent=1))
-    if git_commit:
-        commit([info_path], f"Push-T study: reflow pairs for {run} drawn in {info['wall_s'] / 60:.0f} min")
+    wall = time.perf_counter() - start
+    pairs = {"wall_s": wall, "command": " ".join(cmd), "git_revision": git_revision(), "machine": MACHINE}
+    write_result(
+        RESULTS / f"train_{run}.json",
+        {"run": run, "segments": [], "wall_s": wall, "reflow_pairs": pairs},
+        git_commit,
+        f"Push-T study: reflow pairs for {run} drawn in {wall / 60:.0f} min",
+    )
 
 
 @contextmanager
@@ -268,7 +270,7 @@ def evaluate(setting: str, step: int, n_episodes: int, final: bool, git_commit: 
         "eval_wall_s": wall,
         "command": " ".join(cmd),
         "git_revision": git_revision(),
-        "machine": "2 CPU cores (no GPU)",
+        "machine": MACHINE,
         "gifs": [],
     }
     if final:  # rollouts of the first two env seeds, the same two for every setting
@@ -277,14 +279,14 @@ def evaluate(setting: str, step: int, n_episodes: int, final: bool, git_commit: 
             gif = GIFS / f"{setting}_seed{EVAL_SEED + i}.gif"
             video_to_gif(video, gif)
             result["gifs"].append(str(gif.relative_to(REPO)))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=1))
-    if git_commit:
-        commit(
-            [path, *(REPO / g for g in result["gifs"])],
-            f"Push-T study: {setting} at step {step}: {result['pc_success']:.0f}% success, "
-            f"avg max reward {result['avg_max_reward']:.3f}",
-        )
+    write_result(
+        path,
+        result,
+        git_commit,
+        f"Push-T study: {setting} at step {step}: {result['pc_success']:.0f}% success, "
+        f"avg max reward {result['avg_max_reward']:.3f}",
+        also=tuple(REPO / g for g in result["gifs"]),
+    )
 
 
 def main() -> None:
@@ -296,17 +298,18 @@ def main() -> None:
     benchmark_path = REPO / "report/results/benchmark_cpu.json"
     benchmark = json.loads(benchmark_path.read_text()) if benchmark_path.exists() else {"rows": []}
     runs = list(args.policies)
+    steps = {run: run_steps(run, args.steps, benchmark) for run in runs}
     reflow_runs = [run for run in runs if "{pairs}" in TRAININGS[run][1].values()]
     # a reflow run with neither checkpoints nor pairs yet needs its teacher's final checkpoint
     needs_teacher = not REFLOW_PAIRS.exists() and any(
-        results_missing(run, args.steps) and saved_step(run) == 0 for run in reflow_runs
+        results_missing(run, steps[run]) and saved_step(run) == 0 for run in reflow_runs
     )
     if needs_teacher and REFLOW_TEACHER not in runs:
         runs.insert(runs.index(reflow_runs[0]), REFLOW_TEACHER)
+        steps[REFLOW_TEACHER] = args.steps
     for run in runs:
-        steps = run_steps(run, args.steps, benchmark)
-        if results_missing(run, steps) or (run == REFLOW_TEACHER and needs_teacher):
-            train_and_evaluate(run, steps, args.steps, args.git_commit)
+        if results_missing(run, steps[run]) or (run == REFLOW_TEACHER and needs_teacher):
+            train_and_evaluate(run, steps[run], args.steps, args.git_commit)
 
 
 if __name__ == "__main__":

@@ -56,9 +56,9 @@ class FlowUnetModel(UnetChunkModel):
         if pairs is None:
             pairs = self.__dict__["_reflow_pairs"] = load_reflow_pairs(self.config.reflow_pairs_path)
         noise, action = pairs
+        index = index.cpu()  # the table stays on the CPU; one transfer, then the check reads it there
         if int(index.max()) >= len(noise):
             raise IndexError(f"Frame index {int(index.max())} is outside the reflow pairs' {len(noise)} frames")
-        index = index.cpu()
         choice = torch.randint(noise.shape[1], index.shape)
         device = next(self.parameters()).device
         return noise[index, choice].to(device), action[index, choice].to(device)

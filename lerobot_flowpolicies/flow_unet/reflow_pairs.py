@@ -58,7 +58,7 @@ def generate_reflow_pairs(
 ) -> Path:
     """Solve the teacher's ODE (`num_steps` Euler steps) from `pairs_per_frame` noise chunks for the
     observation window of every frame of the dataset, and save the table (see `load_reflow_pairs`)."""
-    from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
+    from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy  # imports this module
 
     if pairs_per_frame < 1 or num_steps < 1:
         raise ValueError(f"pairs_per_frame and num_steps must be >= 1, got {pairs_per_frame} and {num_steps}")
