@@ -150,9 +150,10 @@ def main() -> None:
             chunks = saved[setting][row]
             draw(axes[row, col], images[row], chunks, setting if row == 0 else None, "tab:red")
             spreads[setting][str(frame)] = spread(chunks)
+    steps = ", ".join(str(step) for step in sorted({drawn_at[s] for s in shown}))
     fig.suptitle(
         f"Where demonstrations split: {args.samples} sampled action chunks\n(8 actions) per policy, same "
-        "observation, final checkpoints",
+        f"observation, checkpoint step {steps}",
         fontsize=9,
     )
     fig.tight_layout()

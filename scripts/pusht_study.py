@@ -306,7 +306,7 @@ def main() -> None:
     )
     if needs_teacher and REFLOW_TEACHER not in runs:
         runs.insert(runs.index(reflow_runs[0]), REFLOW_TEACHER)
-        steps[REFLOW_TEACHER] = args.steps
+        steps[REFLOW_TEACHER] = run_steps(REFLOW_TEACHER, args.steps, benchmark)
     for run in runs:
         if results_missing(run, steps[run]) or (run == REFLOW_TEACHER and needs_teacher):
             train_and_evaluate(run, steps[run], args.steps, args.git_commit)
