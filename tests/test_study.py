@@ -5,7 +5,7 @@ from policy_helpers import tiny_config
 
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
 from lerobot_flowpolicies.study.settings import run_steps
-from lerobot_flowpolicies.study.train import parse_train_log
+from lerobot_flowpolicies.study.train import log_counts_in_full, parse_train_log
 
 
 def test_in_memory_windows_equal_lerobot_dataset_items(tiny_pusht):
@@ -51,6 +51,23 @@ def test_parse_train_log_reads_lerobot_train_lines():
         {"step": 200, "loss": 0.123, "update_s": 0.130, "data_s": 0.004},
         {"step": 1000, "loss": 0.050, "update_s": 0.120, "data_s": 0.003},
     ]
+
+
+def test_the_study_trainer_logs_steps_in_full(monkeypatch):
+    from lerobot.utils import logging_utils
+
+    monkeypatch.setattr(logging_utils, "format_big_number", logging_utils.format_big_number)  # undone after
+    tracker = logging_utils.MetricsTracker(
+        64, 25_650, 206, {"loss": logging_utils.AverageMeter("loss", ":.3f")}, initial_step=15_200
+    )
+    tracker.metrics["loss"].update(0.5)
+
+    def logged_step() -> int:
+        return parse_train_log(f"{tracker} updt_s:0.130 data_s:0.004")[0]["step"]
+
+    assert logged_step() == 15_000  # lerobot-train's "step:15K"
+    log_counts_in_full()
+    assert logged_step() == 15_200
 
 
 def test_an_equal_wall_run_gets_the_steps_that_cost_the_reference_runs_wall_time():
