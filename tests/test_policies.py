@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import pytest
 import torch
 from lerobot.policies.factory import get_policy_class
@@ -212,6 +214,19 @@ def test_reflow_pairs_are_read_by_frame_index(tmp_path):
         tiny_config("flow_unet", horizon=16, reflow_pairs_path=str(pairs))
     with pytest.raises(ValueError, match="Set one of"):
         tiny_config("flow_unet", reflow_pairs_path=str(pairs), reflow_teacher_path=str(tmp_path))
+
+
+def test_an_interrupted_reflow_pairs_write_leaves_no_table(tmp_path, monkeypatch):
+    from lerobot_flowpolicies.flow_unet import reflow_pairs
+
+    def interrupted(tensors, path, metadata):
+        Path(path).write_bytes(b"half a table")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reflow_pairs, "save_file", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        save_reflow_pairs(torch.zeros(1, 1, HORIZON, 2), torch.zeros(1, 1, HORIZON, 2), {}, tmp_path / "p.safetensors")
+    assert not (tmp_path / "p.safetensors").exists()
 
 
 def test_every_policy_type_is_a_lerobot_diffusion_policy_with_our_model():

@@ -32,11 +32,13 @@ def pairs_metadata(path: str | Path) -> dict:
 
 
 def save_reflow_pairs(noise: Tensor, action: Tensor, description: dict, output: str | Path) -> Path:
-    """Write the table: noise, action (num_frames, pairs_per_frame, horizon, action_dim), and its description."""
+    """Write the table: noise, action (num_frames, pairs_per_frame, horizon, action_dim), and its description.
+    Written beside `output` and then renamed, so that an interrupted write leaves no table behind."""
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    save_file({"noise": noise, "action": action}, str(output), metadata={"reflow_pairs": json.dumps(description)})
-    return output
+    partial = output.with_name(output.name + ".partial")
+    save_file({"noise": noise, "action": action}, str(partial), metadata={"reflow_pairs": json.dumps(description)})
+    return partial.replace(output)
 
 
 def load_reflow_pairs(path: str | Path) -> tuple[Tensor, Tensor]:
