@@ -5,7 +5,8 @@
 Everything but the dataset object is lerobot-train's own code: config parsing, policy, processors,
 optimizer and scheduler presets, the episode-aware sampler, accelerate, logging, checkpoints and
 `--resume`; only the log's counts are written in full ("step:15200" where lerobot-train rounds to
-"step:15K"), so that each line's step is known. For keypoint-only datasets; `lerobot-train` stays the documented user path.
+"step:15K"), so that each line's step is known. For keypoint-only datasets; `lerobot-train` stays the
+documented user path.
 """
 
 import re
