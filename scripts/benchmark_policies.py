@@ -12,7 +12,6 @@ the same way). Writes report/results/benchmark_cpu.{json,md}.
 
 import argparse
 import json
-import platform
 import statistics
 import tempfile
 import time
@@ -26,6 +25,7 @@ from torch.utils.data import default_collate
 
 import lerobot_flowpolicies  # noqa: F401
 from lerobot_flowpolicies.flow_unet.reflow_pairs import save_reflow_pairs
+from lerobot_flowpolicies.study.machine import describe_machine
 from lerobot_flowpolicies.study.settings import SETTINGS, TRAININGS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -113,7 +113,7 @@ def main() -> None:
         )
         print(rows[-1], flush=True)
 
-    machine = f"{platform.processor() or platform.machine()}, {args.threads} torch threads, no GPU"
+    machine = describe_machine(torch_threads=args.threads)
     out = {
         "machine": machine,
         "torch": torch.__version__,

@@ -1,6 +1,6 @@
 """The Push-T study, resumable: train every policy on the same budget, evaluate every setting, write results.
 
-    python scripts/pusht_study.py [--policies diffusion regression_unet ...] [--steps 20000] [--git-commit]
+    python scripts/pusht_study.py [--policies diffusion regression_unet ...] [--steps 20000]
 
 Training runs `python -m lerobot_flowpolicies.study.train` (lerobot-train fed from memory) on
 configs/pusht_keypoints_cpu.json, checkpoints under outputs/pusht_study/ (not committed). A run cut off
@@ -8,9 +8,12 @@ resumes from its last checkpoint (`--resume=true`); each checkpoint's training s
 is recorded in report/results/pusht/train_<run>.json as soon as it is saved. Each setting is evaluated with
 lerobot-eval at 25% and 50% of the budget (50 episodes) and at 100% (100 episodes), on the same env seeds for
 all, as soon as that checkpoint exists, with the trainer paused meanwhile; its result (per-episode outcomes,
-command, git revision) is written to report/results/pusht/<setting>/step_<N>.json and committed with
---git-commit. Whatever exists is skipped. `touch outputs/pusht_study/PAUSE` pauses training (not counted in
-its wall time) until the file is removed.
+command, git revision, machine) is written to report/results/pusht/<setting>/step_<N>.json, and the final
+evaluation's first two rollouts to report/gifs/. Whatever exists is skipped. `touch outputs/pusht_study/PAUSE`
+pauses training (not counted in its wall time) until the file is removed.
+
+The runner writes files and commits nothing; commit its results afterwards, e.g.
+`git add report/results report/gifs && git commit -m "Push-T study: ..."`.
 
 Reflow draws its fixed pairs (`lerobot-flowpolicies-reflow-pairs`, timed as part of its training) from the
 flow_unet run's final checkpoint, which is not in git: where neither exists, flow_unet is retrained first
@@ -31,6 +34,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from lerobot_flowpolicies.study import settings
+from lerobot_flowpolicies.study.machine import describe_machine
 from lerobot_flowpolicies.study.media import video_to_gif
 from lerobot_flowpolicies.study.settings import REFLOW_TEACHER, SETTINGS, TRAININGS, policy_flags, run_steps
 from lerobot_flowpolicies.study.train import parse_train_log
@@ -44,24 +48,19 @@ REFLOW_PAIRS = WORK / "reflow_pairs.safetensors"
 DATASET = json.loads((REPO / "configs/pusht_keypoints_cpu.json").read_text())["dataset"]["repo_id"]
 EVAL_SEED = 100_000
 BIN = Path(sys.executable).parent
-MACHINE = "2 CPU cores (no GPU)"
+MACHINE = describe_machine()
+POLL_S = 10  # seconds between the runner's looks for a new checkpoint and for the PAUSE file
+PAUSE_POLL_S = 5  # seconds between its looks for the PAUSE file's removal
 
 
 def git_revision() -> str:
     return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=REPO).stdout.strip()
 
 
-def commit(paths: list[Path], message: str) -> None:
-    subprocess.run(["git", "add", *map(str, paths)], cwd=REPO, check=True)
-    subprocess.run(["git", "commit", "-q", "-m", message, "--", *map(str, paths)], cwd=REPO, check=False)
-
-
-def write_result(path: Path, data: dict, git_commit: bool, message: str, also: tuple[Path, ...] = ()) -> None:
-    """Write `data` as JSON to `path` and, with --git-commit, commit it (and the files `also`)."""
+def write_result(path: Path, data: dict) -> None:
+    """Write `data` as JSON to `path`, creating its folder."""
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data, indent=1))
-    if git_commit:
-        commit([path, *also], message)
 
 
 def checkpoint(run: str, step: int) -> Path:
@@ -74,7 +73,7 @@ def saved_step(run: str) -> int:
     return int(last.resolve().name) if last.is_dir() else 0
 
 
-def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: list[str], git_commit: bool) -> None:
+def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: list[str]) -> None:
     """Append the training segment (from_step, to_step] with its wall time (eval pauses excluded) to
     report/results/pusht/train_<run>.json, so that a run cut off between sessions keeps its cost."""
     info_path = RESULTS / f"train_{run}.json"
@@ -103,10 +102,10 @@ def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: lis
         s["logged_step_s"] * (s["to_step"] - s["from_step"]) for s in info["segments"]
     )
     info["train_log"] = log
-    write_result(info_path, info, git_commit, f"Push-T study: trained {run} to step {to_step}")
+    write_result(info_path, info)
 
 
-def draw_reflow_pairs(run: str, steps: int, git_commit: bool) -> None:
+def draw_reflow_pairs(run: str, steps: int) -> None:
     """Draw the reflow pairs table from the teacher's final checkpoint, and record its wall time as part of
     `run`'s training cost (report/results/pusht/train_<run>.json)."""
     cmd = [
@@ -121,12 +120,17 @@ def draw_reflow_pairs(run: str, steps: int, git_commit: bool) -> None:
         subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
     wall = time.perf_counter() - start
     pairs = {"wall_s": wall, "command": " ".join(cmd), "git_revision": git_revision(), "machine": MACHINE}
-    write_result(
-        RESULTS / f"train_{run}.json",
-        {"run": run, "segments": [], "wall_s": wall, "reflow_pairs": pairs},
-        git_commit,
-        f"Push-T study: reflow pairs for {run} drawn in {wall / 60:.0f} min",
-    )
+    write_result(RESULTS / f"train_{run}.json", {"run": run, "segments": [], "wall_s": wall, "reflow_pairs": pairs})
+
+
+def uses_reflow_pairs(run: str) -> bool:
+    """Whether `run` trains on the reflow pairs table drawn from the teacher's final checkpoint."""
+    return "{pairs}" in TRAININGS[run][1].values()
+
+
+def settings_of(run: str) -> list[str]:
+    """The evaluated settings of the training run `run`."""
+    return [setting for setting, (r, _) in SETTINGS.items() if r == run]
 
 
 @contextmanager
@@ -139,6 +143,20 @@ def paused(trainer: subprocess.Popen) -> Iterator[None]:
         trainer.send_signal(signal.SIGCONT)
 
 
+def hold_while_pause_requested(trainer: subprocess.Popen) -> float:
+    """Hold the trainer stopped while outputs/pusht_study/PAUSE exists; returns the seconds it was held."""
+    if not PAUSE.exists():
+        return 0.0
+    print(f"[study] paused while {PAUSE} exists", flush=True)
+    start = time.perf_counter()
+    with paused(trainer):
+        while PAUSE.exists():
+            time.sleep(PAUSE_POLL_S)
+    held = time.perf_counter() - start
+    print(f"[study] resumed after {held:.0f} s", flush=True)
+    return held
+
+
 def evaluation_points(steps: int) -> list[tuple[int, int]]:
     """(step, n_episodes): 50 episodes at 25% and 50% of the run's steps, 100 at the end."""
     return [(steps // 4, 50), (steps // 2, 50), (steps, 100)]
@@ -147,84 +165,105 @@ def evaluation_points(steps: int) -> list[tuple[int, int]]:
 def results_missing(run: str, steps: int) -> bool:
     return any(
         not (RESULTS / setting / f"step_{step:06d}.json").exists()
-        for setting, (r, _) in SETTINGS.items()
-        if r == run
+        for setting in settings_of(run)
         for step, _ in evaluation_points(steps)
     )
 
 
-def train_and_evaluate(run: str, steps: int, budget: int, git_commit: bool) -> None:
-    """Train `run` to `steps` (resuming from its last checkpoint) and evaluate every setting of it at each
-    evaluation point as soon as that checkpoint exists, with the trainer paused (SIGSTOP) meanwhile:
-    the two never share the cores, and results arrive during training. `budget` is the study's step budget
-    (the reflow teacher's final step)."""
-    settings_of_run = [s for s, (r, _) in SETTINGS.items() if r == run]
-    points = evaluation_points(steps)
+def evaluate_ready(run: str, steps: int) -> None:
+    """Evaluate every setting of `run` at each evaluation point whose checkpoint exists and result does not."""
+    for step, n_episodes in evaluation_points(steps):
+        for setting in settings_of(run):
+            evaluate(setting, step, n_episodes, final=step == steps)
 
-    def evaluate_ready() -> None:
-        for step, n in points:
-            for setting in settings_of_run:
-                evaluate(setting, step, n, step == steps, git_commit)
 
+def trainer_command(run: str, steps: int, budget: int) -> list[str]:
+    """The study trainer's command for `run`: resume from its last checkpoint, or else start afresh in an
+    emptied output folder, first drawing the reflow pairs if the run trains on them and they are missing."""
+    out = WORK / run
+    if saved_step(run):
+        return [
+            sys.executable,
+            "-m",
+            "lerobot_flowpolicies.study.train",
+            "--resume=true",
+            f"--config_path={out / 'checkpoints/last/pretrained_model/train_config.json'}",
+        ]
+    shutil.rmtree(out, ignore_errors=True)
+    if uses_reflow_pairs(run) and not REFLOW_PAIRS.exists():
+        draw_reflow_pairs(run, budget)
+    policy_type, overrides = TRAININGS[run]
+    return [
+        sys.executable,
+        "-m",
+        "lerobot_flowpolicies.study.train",
+        f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
+        f"--policy.type={policy_type}",
+        *policy_flags({k: str(v).format(pairs=REFLOW_PAIRS) for k, v in overrides.items()}),
+        f"--steps={steps}",
+        f"--save_freq={steps // 4}",
+        "--seed=1000",
+        f"--output_dir={out}",
+    ]
+
+
+@contextmanager
+def trainer_process(run: str, cmd: list[str]) -> Iterator[subprocess.Popen]:
+    """Run the trainer `cmd` of `run` for the block, its output appended to outputs/pusht_study/<run>.log;
+    terminate it if the block raises, and fail clearly if it exits non-zero."""
+    log_path = WORK / f"{run}.log"
+    WORK.mkdir(parents=True, exist_ok=True)
+    with open(log_path, "a") as log:
+        trainer = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+    try:
+        yield trainer
+    finally:
+        if trainer.poll() is None:
+            trainer.terminate()
+    if trainer.returncode != 0:
+        raise SystemExit(f"training {run} failed (exit {trainer.returncode}); see {log_path}")
+
+
+def saved_checkpoints(run: str, trainer: subprocess.Popen, start_step: int) -> Iterator[tuple[int, int, float]]:
+    """Poll the trainer of `run` until it has exited and every checkpoint it saved has been yielded.
+
+    Yields (from_step, to_step, wall_s) for each newly saved checkpoint: wall_s is the time the trainer ran
+    in that segment, without the pauses asked for by the PAUSE file and without the time the caller spends
+    between two yields.
+    """
+    recorded, active_since = start_step, time.perf_counter()
+    while trainer.poll() is None or saved_step(run) > recorded:
+        time.sleep(POLL_S)
+        active_since += hold_while_pause_requested(trainer)
+        step = saved_step(run)
+        if step > recorded:
+            yield recorded, step, time.perf_counter() - active_since
+            recorded, active_since = step, time.perf_counter()
+
+
+def train(run: str, steps: int, budget: int) -> None:
+    """Train `run` to `steps` (resuming from its last checkpoint). As each checkpoint is saved, record its
+    training segment and evaluate every setting whose checkpoint is ready, with the trainer paused (SIGSTOP)
+    meanwhile: the two never share the cores, and results arrive during training."""
+    start_step = saved_step(run)
+    cmd = trainer_command(run, steps, budget)
+    print(f"[study] training {run} from step {start_step}: {' '.join(cmd)}", flush=True)
+    with trainer_process(run, cmd) as trainer:
+        for from_step, to_step, wall in saved_checkpoints(run, trainer, start_step):
+            record_segment(run, from_step, to_step, wall, cmd)
+            with paused(trainer):
+                evaluate_ready(run, steps)
+
+
+def train_and_evaluate(run: str, steps: int, budget: int) -> None:
+    """Train `run` to `steps` unless its final checkpoint exists, then evaluate whatever is still missing.
+    `budget` is the study's step budget (the reflow teacher's final step)."""
     if not checkpoint(run, steps).is_dir():
-        out, start_step = WORK / run, saved_step(run)
-        if start_step:
-            cmd = [
-                sys.executable,
-                "-m",
-                "lerobot_flowpolicies.study.train",
-                "--resume=true",
-                f"--config_path={out / 'checkpoints/last/pretrained_model/train_config.json'}",
-            ]
-        else:
-            shutil.rmtree(out, ignore_errors=True)
-            policy_type, overrides = TRAININGS[run]
-            if "{pairs}" in overrides.values() and not REFLOW_PAIRS.exists():
-                draw_reflow_pairs(run, budget, git_commit)
-            cmd = [
-                sys.executable,
-                "-m",
-                "lerobot_flowpolicies.study.train",
-                f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
-                f"--policy.type={policy_type}",
-                *policy_flags({k: str(v).format(pairs=REFLOW_PAIRS) for k, v in overrides.items()}),
-                f"--steps={steps}",
-                f"--save_freq={steps // 4}",
-                "--seed=1000",
-                f"--output_dir={out}",
-            ]
-        print(f"[study] training {run} from step {start_step}: {' '.join(cmd)}", flush=True)
-        WORK.mkdir(parents=True, exist_ok=True)
-        with open(WORK / f"{run}.log", "a") as log:
-            trainer = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
-        recorded, active_since = start_step, time.perf_counter()
-        try:
-            while trainer.poll() is None or saved_step(run) > recorded:
-                time.sleep(10)
-                if PAUSE.exists():
-                    paused_at = time.perf_counter()
-                    print(f"[study] paused while {PAUSE} exists", flush=True)
-                    with paused(trainer):
-                        while PAUSE.exists():
-                            time.sleep(5)
-                    active_since += time.perf_counter() - paused_at
-                    print(f"[study] resumed after {time.perf_counter() - paused_at:.0f} s", flush=True)
-                step = saved_step(run)
-                if step > recorded:
-                    record_segment(run, recorded, step, time.perf_counter() - active_since, cmd, git_commit)
-                    recorded = step
-                    with paused(trainer):
-                        evaluate_ready()
-                    active_since = time.perf_counter()
-        finally:
-            if trainer.poll() is None:
-                trainer.terminate()
-        if trainer.returncode != 0:
-            raise SystemExit(f"training {run} failed (exit {trainer.returncode}); see {WORK / f'{run}.log'}")
-    evaluate_ready()
+        train(run, steps, budget)
+    evaluate_ready(run, steps)
 
 
-def evaluate(setting: str, step: int, n_episodes: int, final: bool, git_commit: bool) -> None:
+def evaluate(setting: str, step: int, n_episodes: int, final: bool) -> None:
     run, overrides = SETTINGS[setting]
     path = RESULTS / setting / f"step_{step:06d}.json"
     if path.exists() or not checkpoint(run, step).is_dir():
@@ -279,27 +318,19 @@ def evaluate(setting: str, step: int, n_episodes: int, final: bool, git_commit: 
             gif = GIFS / f"{setting}_seed{EVAL_SEED + i}.gif"
             video_to_gif(video, gif)
             result["gifs"].append(str(gif.relative_to(REPO)))
-    write_result(
-        path,
-        result,
-        git_commit,
-        f"Push-T study: {setting} at step {step}: {result['pc_success']:.0f}% success, "
-        f"avg max reward {result['avg_max_reward']:.3f}",
-        also=tuple(REPO / g for g in result["gifs"]),
-    )
+    write_result(path, result)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--policies", nargs="+", default=list(TRAININGS), choices=list(TRAININGS))
     parser.add_argument("--steps", type=int, default=20_000)
-    parser.add_argument("--git-commit", action="store_true", help="commit each result file as it is written")
     args = parser.parse_args()
     benchmark_path = REPO / "report/results/benchmark_cpu.json"
     benchmark = json.loads(benchmark_path.read_text()) if benchmark_path.exists() else {"rows": []}
     runs = list(args.policies)
     steps = {run: run_steps(run, args.steps, benchmark) for run in runs}
-    reflow_runs = [run for run in runs if "{pairs}" in TRAININGS[run][1].values()]
+    reflow_runs = [run for run in runs if uses_reflow_pairs(run)]
     # a reflow run with neither checkpoints nor pairs yet needs its teacher's final checkpoint
     needs_teacher = not REFLOW_PAIRS.exists() and any(
         results_missing(run, steps[run]) and saved_step(run) == 0 for run in reflow_runs
@@ -309,7 +340,7 @@ def main() -> None:
         steps[REFLOW_TEACHER] = run_steps(REFLOW_TEACHER, args.steps, benchmark)
     for run in runs:
         if results_missing(run, steps[run]) or (run == REFLOW_TEACHER and needs_teacher):
-            train_and_evaluate(run, steps[run], args.steps, args.git_commit)
+            train_and_evaluate(run, steps[run], args.steps)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,10 @@
-"""Replay the recorded Push-T demonstrations in gym-pusht and write the report's data-validation section.
+"""Check the recorded Push-T demonstrations against gym-pusht: state placement, open-loop replay, coverage.
 
     python scripts/validate_pusht_replay.py --zarr ../shared/data/pusht/pusht_cchi_v7_replay.zarr
 
-Writes report/results/pusht_replay.json (per episode), report/pusht_replay.md (summary) and
-report/figures/pusht_replay_*.png.
+Writes report/results/pusht_replay.json (a summary and each episode's checks) and the figures
+report/figures/pusht_replay_overlay.png and report/figures/pusht_replay_coverage.png (all under --out,
+default report/), and prints the summary; report/report.md, section 1 discusses them.
 """
 
 import argparse

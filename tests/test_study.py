@@ -1,3 +1,10 @@
+import importlib.util
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
 import pytest
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -81,3 +88,67 @@ def test_an_equal_wall_run_gets_the_steps_that_cost_the_reference_runs_wall_time
     assert run_steps("meanflow_unet_equal_wall", 20_000, bench) == 11_000
     with pytest.raises(ValueError, match="benchmark_policies"):
         run_steps("meanflow_unet_equal_wall", 20_000, {"rows": []})
+
+
+# A stand-in for the study trainer: saves each checkpoint of argv[2] (comma-separated steps) under argv[1] as
+# lerobot-train does (re-linking checkpoints/last), waits until the runner has seen it (argv[1]/seen_<step>),
+# then exits with argv[3].
+FAKE_TRAINER = """
+import sys, time
+from pathlib import Path
+out, steps, code = Path(sys.argv[1]), [int(s) for s in sys.argv[2].split(",")], int(sys.argv[3])
+for step in steps:
+    (out / "checkpoints" / f"{step:06d}").mkdir(parents=True)
+    (out / "checkpoints" / "last.tmp").symlink_to(f"{step:06d}")
+    (out / "checkpoints" / "last.tmp").replace(out / "checkpoints" / "last")
+    deadline = time.monotonic() + 30
+    while not (out / f"seen_{step}").exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+sys.exit(code)
+"""
+
+
+@pytest.fixture
+def pusht_study(tmp_path, monkeypatch):
+    """scripts/pusht_study.py as a module, its work folder in tmp_path, polling every 10 ms."""
+    spec = importlib.util.spec_from_file_location("pusht_study", Path(__file__).parents[1] / "scripts/pusht_study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    monkeypatch.setattr(study, "WORK", tmp_path)
+    monkeypatch.setattr(study, "PAUSE", tmp_path / "PAUSE")
+    monkeypatch.setattr(study, "POLL_S", 0.01)
+    monkeypatch.setattr(study, "PAUSE_POLL_S", 0.01)
+    return study
+
+
+def train_fake(study, steps: tuple[int, ...], exit_code: int = 0) -> list[tuple[int, int, float]]:
+    """Run the fake trainer under the study runner; the segments it yields."""
+    cmd = [sys.executable, "-c", FAKE_TRAINER, str(study.WORK / "run"), ",".join(map(str, steps)), str(exit_code)]
+    segments = []
+    with study.trainer_process("run", cmd) as trainer:
+        for segment in study.saved_checkpoints("run", trainer, 0):
+            segments.append(segment)
+            (study.WORK / "run" / f"seen_{segment[1]}").touch()
+    return segments
+
+
+def test_the_study_runner_yields_each_saved_checkpoint_once(pusht_study):
+    assert [(a, b) for a, b, _ in train_fake(pusht_study, (100, 200, 300))] == [(0, 100), (100, 200), (200, 300)]
+
+
+def test_the_study_runner_leaves_the_pause_out_of_the_wall_time(pusht_study):
+    pusht_study.PAUSE.touch()
+    threading.Timer(2.0, pusht_study.PAUSE.unlink).start()
+    start = time.perf_counter()
+    ((_, _, wall),) = train_fake(pusht_study, (100,))
+    assert time.perf_counter() - start > 2.0  # it waited for the PAUSE file to go
+    assert wall < 1.0
+
+
+def test_the_study_runner_fails_on_a_nonzero_exit_and_terminates_the_trainer_on_errors(pusht_study):
+    with pytest.raises(SystemExit, match=r"training run failed \(exit 3\)"):
+        train_fake(pusht_study, (100,), exit_code=3)
+    sleeper = [sys.executable, "-c", "import time; time.sleep(60)"]
+    with pytest.raises(RuntimeError), pusht_study.trainer_process("run", sleeper) as trainer:
+        raise RuntimeError
+    assert trainer.wait(timeout=10) == -signal.SIGTERM

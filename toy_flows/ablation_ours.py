@@ -18,12 +18,17 @@ from pathlib import Path
 
 import torch
 
-from toy_flows.data import ToyData
-from toy_flows.model import MLP
-from toy_flows.optimal_transport import wasserstein
-from toy_flows.pipeline import TrainConfig, generate_one_step, train_ot_generator
+from lerobot_flowpolicies.study.machine import describe_machine
 
 REPO = Path(__file__).resolve().parents[1]
+if not __package__:  # `python toy_flows/ablation_ours.py` puts toy_flows/ on sys.path, not the repository
+    sys.path.insert(0, str(REPO))
+
+from toy_flows.data import ToyData  # noqa: E402
+from toy_flows.model import MLP  # noqa: E402
+from toy_flows.optimal_transport import wasserstein  # noqa: E402
+from toy_flows.pipeline import TrainConfig, generate_one_step, train_ot_generator  # noqa: E402
+
 DEFAULT_VARIANTS = ("minibatch:0", "minibatch:0.5", "full:0", "full:0.5", "full:1")
 
 
@@ -47,7 +52,8 @@ def main() -> None:
         rows.append({"variant": variant, "w2_fixed_x0": fixed, "w2_fresh": fresh, "train_s": seconds})
         print(f"{variant}: W2 fixed x0 {fixed:.3f}, fresh noise {fresh:.3f}, {seconds:.0f} s", flush=True)
     command = shlex.join(["python", "toy_flows/ablation_ours.py", *sys.argv[1:]])
-    args.out.write_text(json.dumps({"command": command, "machine": "2 CPU cores (no GPU)", "rows": rows}, indent=1))
+    machine = describe_machine(torch_threads=torch.get_num_threads())
+    args.out.write_text(json.dumps({"command": command, "machine": machine, "rows": rows}, indent=1))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """The 2D point-cloud study: how coupling and the predicted quantity change what a flow does in 1 step vs 1000.
 
-    python toy_flows/run.py            # the full study (about 10 minutes on 2 CPU cores)
+    python toy_flows/run.py            # the full study
     python toy_flows/run.py --quick    # a few hundred steps per method, for tests
 
 Methods (all the same MLP, the same steps, batch size and learning rate):
@@ -16,17 +16,24 @@ Writes figures to report/figures/toy_flows/ and the table to report/results/toy_
 import argparse
 import copy
 import json
+import sys
 import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
+from torch import Tensor
 from tqdm import tqdm
 
-from toy_flows import visualize
-from toy_flows.data import N_POINTS, ToyData, load_target
-from toy_flows.model import MLP
-from toy_flows.optimal_transport import coupling_cost, minibatch_pairing, sample_plan, wasserstein
-from toy_flows.pipeline import (
+REPO = Path(__file__).resolve().parents[1]
+if not __package__:  # `python toy_flows/run.py` puts toy_flows/ on sys.path, not the repository
+    sys.path.insert(0, str(REPO))
+
+from toy_flows import visualize  # noqa: E402
+from toy_flows.data import N_POINTS, ToyData, load_target  # noqa: E402
+from toy_flows.model import MLP  # noqa: E402
+from toy_flows.optimal_transport import coupling_cost, minibatch_pairing, sample_plan, wasserstein  # noqa: E402
+from toy_flows.pipeline import (  # noqa: E402
     TrainConfig,
     fixed_pairs,
     generate,
@@ -37,9 +44,21 @@ from toy_flows.pipeline import (
     train_ot_generator,
 )
 
-REPO = Path(__file__).resolve().parents[1]
 NFE_GRID = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1000)
+QUICK_NFE_GRID = (1, 2, 10, 1000)
 REFLOW_PAIR_STEPS = 100
+
+
+@dataclass
+class Method:
+    """A trained method: `kind` is its sampler in `pipeline.generate` ("velocity", "meanflow" or "one_step"),
+    `train_s` its training wall time, `pair_nfe` the network calls spent drawing each of its training pairs."""
+
+    kind: str
+    model: MLP
+    train_s: float
+    label: str
+    pair_nfe: int = 0
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -66,29 +85,39 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
-def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv)
-    args.figures.mkdir(parents=True, exist_ok=True)
-    args.results.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(min(2, torch.get_num_threads()))
-    data = ToyData.make(args.seed, load_target(args.target) if args.target else None, args.n_points)
-    cfg = TrainConfig(args.steps, args.batch_size, args.lr, args.seed)
-    nfe_grid = (1, 2, 10, 1000) if args.quick else NFE_GRID
-    x0, x1 = data.x0, data.x1
+def repo_relative(path: Path) -> str:
+    """`path` relative to the repository root where it lies inside it, else absolute."""
+    path = path.resolve()
+    return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else str(path)
 
-    floor = data.perfect_sample(args.seed + 1)
-    results = {
-        "floor": {"n": len(floor), "w2": wasserstein(floor, x1), "w1": wasserstein(floor, x1, p=1)},
-        "methods": {},
-        "settings": vars(args)
-        | {"figures": str(args.figures), "results": str(args.results), "target": str(args.target)},
+
+def recorded_settings(args: argparse.Namespace) -> dict:
+    """The command line as the results record it, its paths relative to the repository root."""
+    return vars(args) | {
+        "figures": repo_relative(args.figures),
+        "results": repo_relative(args.results),
+        "target": "None" if args.target is None else repo_relative(args.target),
     }
 
-    # Stage 2's question: how optimal is a minibatch plan, compared with the plan over all the points?
+
+def finite_sample_floor(data: ToyData, seed: int) -> dict:
+    """W2 and W1 of a perfect sampler's finite sample (draws from the target points themselves)."""
+    floor = data.perfect_sample(seed)
+    return {"n": len(floor), "w2": wasserstein(floor, data.x1), "w1": wasserstein(floor, data.x1, p=1)}
+
+
+def minibatch_plan_study(data: ToyData, ot_batch_sizes: list[int], seed: int) -> tuple[list[dict], Tensor]:
+    """Stage 2's question: how optimal is a minibatch plan, compared with the plan over all the points?
+
+    Returns one row per batch size (1: independent pairs, then `ot_batch_sizes`, then all the points: the
+    global plan) with its pairs' cost and the fraction of pairs equal to the global plan's, and the global
+    plan j_global (N,), x0[i] paired with x1[j_global[i]].
+    """
+    x0, x1 = data.x0, data.x1
     _, _, j_global = sample_plan(x0, x1)
     study = []
-    for bs in [*args.ot_batch_sizes, len(x0)]:
-        j = j_global if bs == len(x0) else minibatch_pairing(x0, x1, bs, args.seed)
+    for bs in [*ot_batch_sizes, len(x0)]:
+        j = j_global if bs == len(x0) else minibatch_pairing(x0, x1, bs, seed)
         study.append(
             {
                 "batch_size": bs,
@@ -96,130 +125,179 @@ def main(argv: list[str] | None = None) -> dict:
                 "pairs_as_global_plan": float((j == j_global).float().mean()),
             }
         )
+    independent = torch.arange(len(x0))
     study.insert(
         0,
         {
             "batch_size": 1,
-            "coupling_cost": coupling_cost(x0, x1, torch.arange(len(x0))),
-            "pairs_as_global_plan": float((torch.arange(len(x0)) == j_global).float().mean()),
+            "coupling_cost": coupling_cost(x0, x1, independent),
+            "pairs_as_global_plan": float((independent == j_global).float().mean()),
         },
     )
+    return study, j_global
 
-    methods: dict[str, dict] = {}
 
-    def new_model(n_times: int) -> MLP:
-        torch.manual_seed(args.seed)  # every method starts from the same seeded initialisation
-        return MLP(n_times)
+def new_model(n_times: int, seed: int) -> MLP:
+    """The MLP every method starts from: the same seeded initialisation."""
+    torch.manual_seed(seed)
+    return MLP(n_times)
 
-    def add(name, kind, model, train_s, pair_nfe=0, label=None):
-        methods[name] = {
-            "kind": kind,
-            "model": model,
-            "train_s": train_s,
-            "pair_nfe": pair_nfe,
-            "label": label or name,
-        }
 
-    fm = new_model(1)
-    add(
-        "fm",
-        "velocity",
-        fm,
-        train_flow_matching(fm, independent_pairs(data), cfg, "stage 1: fm"),
-        label="stage 1: flow matching",
-    )
+def stage_1_flow_matching(data: ToyData, cfg: TrainConfig) -> Method:
+    """Flow matching on independent pairs."""
+    model = new_model(1, cfg.seed)
+    seconds = train_flow_matching(model, independent_pairs(data), cfg, "stage 1: fm")
+    return Method("velocity", model, seconds, "stage 1: flow matching")
+
+
+def stage_2_ot_flows(data: ToyData, cfg: TrainConfig, study: list[dict], j_global: Tensor) -> dict[str, Method]:
+    """Flow matching on minibatch OT pairs for each studied batch size up to cfg.batch_size, and on the
+    global plan's fixed pairs; adds each flow's W2 at 1 and 1000 steps to its `study` row. Returns the
+    flows at cfg.batch_size (`ot_minibatch`) and on the global plan (`ot_global`)."""
+    x0, x1 = data.x0, data.x1
+    methods = {}
     for row in study:
         bs = row["batch_size"]
-        if bs == 1 or bs > args.batch_size and bs != len(x0):
+        if bs == 1 or bs > cfg.batch_size and bs != len(x0):
             continue
-        model = new_model(1)
+        model = new_model(1, cfg.seed)
         if bs == len(x0):
             seconds = train_flow_matching(model, fixed_pairs(x0, x1[j_global]), cfg, "stage 2: global OT")
-            add("ot_global", "velocity", model, seconds, label="stage 2: OT, global plan")
+            methods["ot_global"] = Method("velocity", model, seconds, "stage 2: OT, global plan")
         else:
             seconds = train_flow_matching(
-                model,
-                minibatch_ot_pairs(data),
-                TrainConfig(**vars(cfg) | {"batch_size": bs}),
-                f"stage 2: OT batch {bs}",
+                model, minibatch_ot_pairs(data), replace(cfg, batch_size=bs), f"stage 2: OT batch {bs}"
             )
-            if bs == args.batch_size:
-                add("ot_minibatch", "velocity", model, seconds, label=f"stage 2: OT, minibatch {bs}")
+            if bs == cfg.batch_size:
+                methods["ot_minibatch"] = Method("velocity", model, seconds, f"stage 2: OT, minibatch {bs}")
         row["w2_1_step"] = wasserstein(generate("velocity", model, x0, 1), x1)
         row["w2_1000_steps"] = wasserstein(generate("velocity", model, x0, 1000), x1)
+    return methods
 
+
+def stage_3_reflow(teacher: MLP, data: ToyData, cfg: TrainConfig) -> Method:
+    """The teacher's weights retrained on pairs (x0, the teacher's ODE solution from x0); its training
+    time includes drawing the pairs."""
     start = time.perf_counter()
-    reflow_targets = generate("velocity", fm, x0, REFLOW_PAIR_STEPS)
+    targets = generate("velocity", teacher, data.x0, REFLOW_PAIR_STEPS)
     pair_seconds = time.perf_counter() - start
-    reflow = copy.deepcopy(fm)
-    seconds = train_flow_matching(reflow, fixed_pairs(x0, reflow_targets), cfg, "stage 3: reflow")
-    add(
-        "reflow",
-        "velocity",
-        reflow,
-        seconds + pair_seconds,
-        pair_nfe=REFLOW_PAIR_STEPS,
-        label="stage 3: reflow (1-rectified)",
+    model = copy.deepcopy(teacher)
+    seconds = train_flow_matching(model, fixed_pairs(data.x0, targets), cfg, "stage 3: reflow")
+    return Method(
+        "velocity", model, seconds + pair_seconds, "stage 3: reflow (1-rectified)", pair_nfe=REFLOW_PAIR_STEPS
     )
 
-    meanflow = new_model(2)
-    add(
-        "meanflow",
-        "meanflow",
-        meanflow,
-        train_meanflow(meanflow, independent_pairs(data), cfg),
-        label="stage 4: MeanFlow",
-    )
-    ours = new_model(0)
-    add("ours", "one_step", ours, train_ot_generator(ours, data, cfg), label="ours: OT generator (1 step)")
 
+def stage_4_meanflow(data: ToyData, cfg: TrainConfig) -> Method:
+    """MeanFlow on independent pairs."""
+    model = new_model(2, cfg.seed)
+    return Method("meanflow", model, train_meanflow(model, independent_pairs(data), cfg), "stage 4: MeanFlow")
+
+
+def ours_ot_generator(data: ToyData, cfg: TrainConfig) -> Method:
+    """Our one-step generator, trained against re-solved OT plans (`pipeline.train_ot_generator`)."""
+    model = new_model(0, cfg.seed)
+    return Method("one_step", model, train_ot_generator(model, data, cfg), "ours: OT generator (1 step)")
+
+
+def table_row(name: str, method: Method, data: ToyData, nfe: int) -> dict:
+    """W2 and W1 to x1 of `method`'s samples in `nfe` steps, from the fixed x0 and from fresh noise."""
+    fixed = generate(method.kind, method.model, data.x0, nfe)
+    fresh = generate(method.kind, method.model, data.fresh_noise, nfe)
+    return {
+        "method": name,
+        "label": method.label,
+        "nfe": nfe,
+        "w2_fixed_x0": wasserstein(fixed, data.x1),
+        "w2_fresh_noise": wasserstein(fresh, data.x1),
+        "w1_fixed_x0": wasserstein(fixed, data.x1, p=1),
+        "w1_fresh_noise": wasserstein(fresh, data.x1, p=1),
+        "train_s": method.train_s,
+        "pair_generation_nfe": method.pair_nfe,
+    }
+
+
+def plot_samples(name: str, method: Method, data: ToyData, nfe: int, w2: float, figures: Path) -> None:
+    """figures/<name>_<nfe>_steps.png: `method`'s samples and trajectories from the fixed x0."""
+    traj = generate(method.kind, method.model, data.x0, nfe, return_trajectory=True)
+    title = f"{method.label}, {nfe} step{'s' * (nfe > 1)}: W2 {w2:.3f}"
+    visualize.plot(data.x0, data.x1, traj[-1], traj, title, figures / f"{name}_{nfe}_steps.png")
+
+
+def evaluate_methods(
+    methods: dict[str, Method], data: ToyData, nfe_grid: tuple[int, ...], figures: Path
+) -> tuple[dict[str, list[tuple[int, float]]], list[dict]]:
+    """Each method's W2 (from the fixed x0) against NFE over `nfe_grid` (a one-step method: NFE 1 only),
+    keyed by label, and its table rows and figures at NFE 1 and at its grid's last NFE."""
     curves, rows = {}, []
     for name, m in tqdm(methods.items(), desc="evaluating (W2 vs NFE, figures)", unit="method"):
-        grid = (1,) if m["kind"] == "one_step" else nfe_grid
-        curves[m["label"]] = [(k, wasserstein(generate(m["kind"], m["model"], x0, k), x1)) for k in grid]
+        grid = (1,) if m.kind == "one_step" else nfe_grid
+        curves[m.label] = [(k, wasserstein(generate(m.kind, m.model, data.x0, k), data.x1)) for k in grid]
         for k in sorted({1, grid[-1]}):
-            fixed, fresh = (
-                generate(m["kind"], m["model"], x0, k),
-                generate(m["kind"], m["model"], data.fresh_noise, k),
-            )
-            rows.append(
-                {
-                    "method": name,
-                    "label": m["label"],
-                    "nfe": k,
-                    "w2_fixed_x0": wasserstein(fixed, x1),
-                    "w2_fresh_noise": wasserstein(fresh, x1),
-                    "w1_fixed_x0": wasserstein(fixed, x1, p=1),
-                    "w1_fresh_noise": wasserstein(fresh, x1, p=1),
-                    "train_s": m["train_s"],
-                    "pair_generation_nfe": m["pair_nfe"],
-                }
-            )
-            traj = generate(m["kind"], m["model"], x0, k, return_trajectory=True)
-            visualize.plot(
-                x0,
-                x1,
-                traj[-1],
-                traj,
-                f"{m['label']}, {k} step{'s' * (k > 1)}: W2 {rows[-1]['w2_fixed_x0']:.3f}",
-                args.figures / f"{name}_{k}_steps.png",
-            )
+            rows.append(table_row(name, m, data, k))
+            plot_samples(name, m, data, k, rows[-1]["w2_fixed_x0"], figures)
+    return curves, rows
 
-    mapped = generate("one_step", ours, visualize.grid().reshape(-1, 2), 1).reshape(visualize.grid().shape)
-    visualize.plot_map_grid(visualize.grid(), mapped, data.target_points, args.figures / "ours_map_grid.png")
-    nearest = torch.cdist(generate("one_step", ours, data.fresh_noise, 1), data.target_points).min(dim=1).values
-    results["ours_nearest_target_distance"] = {
+
+def plot_ours_map_grid(ours: Method, data: ToyData, figures: Path) -> None:
+    """figures/ours_map_grid.png: a regular grid of noise and its image under our one-step map."""
+    noise_grid = visualize.grid()
+    mapped = generate(ours.kind, ours.model, noise_grid.reshape(-1, 2), 1).reshape(noise_grid.shape)
+    visualize.plot_map_grid(noise_grid, mapped, data.target_points, figures / "ours_map_grid.png")
+
+
+def nearest_target_distance(ours: Method, data: ToyData) -> dict:
+    """How far our samples from fresh noise land from the nearest target point: median, p90, and the
+    fraction within 0.01 (a sample on a target point copies it)."""
+    samples = generate(ours.kind, ours.model, data.fresh_noise, 1)
+    nearest = torch.cdist(samples, data.target_points).min(dim=1).values
+    return {
         "median": float(nearest.median()),
         "p90": float(nearest.quantile(0.9)),
         "fraction_within_0.01": float((nearest < 0.01).float().mean()),
     }
-    visualize.plot_w2_vs_nfe(curves, results["floor"]["w2"], args.figures / "w2_vs_nfe.png")
+
+
+def write_results(results: dict, results_dir: Path) -> None:
+    """results_dir/toy_flows.json (everything) and toy_flows.md (the tables, also printed)."""
+    (results_dir / "toy_flows.json").write_text(json.dumps(results, indent=1))
+    tables = markdown_table(results["table"], results["floor"], results["minibatch_ot_study"])
+    (results_dir / "toy_flows.md").write_text(tables)
+    print(tables)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    args = parse_args(argv)
+    args.figures.mkdir(parents=True, exist_ok=True)
+    args.results.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(min(2, torch.get_num_threads()))
+    data = ToyData.make(args.seed, load_target(args.target) if args.target else None, args.n_points)
+    cfg = TrainConfig(args.steps, args.batch_size, args.lr, args.seed)
+
+    floor = finite_sample_floor(data, args.seed + 1)
+    study, j_global = minibatch_plan_study(data, args.ot_batch_sizes, args.seed)
+    methods = {"fm": stage_1_flow_matching(data, cfg)}
+    methods |= stage_2_ot_flows(data, cfg, study, j_global)
+    methods["reflow"] = stage_3_reflow(methods["fm"].model, data, cfg)
+    methods["meanflow"] = stage_4_meanflow(data, cfg)
+    methods["ours"] = ours_ot_generator(data, cfg)
+
+    curves, rows = evaluate_methods(methods, data, QUICK_NFE_GRID if args.quick else NFE_GRID, args.figures)
+    plot_ours_map_grid(methods["ours"], data, args.figures)
+    nearest = nearest_target_distance(methods["ours"], data)
+    visualize.plot_w2_vs_nfe(curves, floor["w2"], args.figures / "w2_vs_nfe.png")
     visualize.plot_minibatch_study(study, args.figures / "minibatch_ot_study.png")
 
-    results.update(table=rows, w2_vs_nfe=curves, minibatch_ot_study=study)
-    (args.results / "toy_flows.json").write_text(json.dumps(results, indent=1))
-    (args.results / "toy_flows.md").write_text(markdown_table(rows, results["floor"], study))
-    print(markdown_table(rows, results["floor"], study))
+    results = {
+        "floor": floor,
+        "methods": {},
+        "settings": recorded_settings(args),
+        "ours_nearest_target_distance": nearest,
+        "table": rows,
+        "w2_vs_nfe": curves,
+        "minibatch_ot_study": study,
+    }
+    write_results(results, args.results)
     return results
 
 

@@ -5,7 +5,8 @@ block body's *origin* (what `env.block.position` reads). pymunk rotates a body a
 gravity, which for the T is not the origin: setting the angle after the position moves the origin.
 gym-pusht's `_set_state` sets position, then angle, then steps the physics; we set the angle first
 and the position last, so the origin lands exactly on the recorded value, and we do not step.
-`report/pusht_replay.md` measures both orders against the recorded images.
+scripts/validate_pusht_replay.py compares the orders against the recorded images
+(report/results/pusht_replay.json; report/report.md, section 1).
 """
 
 import gym_pusht  # noqa: F401  (registers gym_pusht/PushT-v0)

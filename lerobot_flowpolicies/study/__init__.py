@@ -1,1 +1,2 @@
-"""The Push-T study's training path: lerobot-train itself, fed training windows from memory."""
+"""What the study scripts share: the Push-T study's settings, its trainer (lerobot-train fed training windows
+from memory), the states where demonstrations split, GIFs, and the machine description every result records."""

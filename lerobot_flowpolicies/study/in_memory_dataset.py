@@ -1,10 +1,10 @@
 """A LeRobotDataset's training windows gathered from tensors held in memory.
 
-On this project's 2-core CPU, `LeRobotDataset.__getitem__` (one Hugging Face datasets query per window)
-costs more than the UNet update at batch 64. `InMemoryWindows` holds the non-visual columns as tensors and
-gathers each window with the same rules as LeRobot's `DatasetReader` (indices clamped to the episode,
-`<key>_is_pad` where they fall outside it), returning the same item; every other attribute is the wrapped
-dataset's, so lerobot-train's sampler, logging and checkpoints use it unchanged.
+`LeRobotDataset.__getitem__` makes one Hugging Face datasets query per window, a large share of a keypoint
+training step on CPUs (measured in report/report.md, section 3, "Training path"). `InMemoryWindows` holds the
+non-visual columns as tensors and gathers each window with the same rules as LeRobot's `DatasetReader`
+(indices clamped to the episode, `<key>_is_pad` where they fall outside it), returning the same item; every
+other attribute is the wrapped dataset's, so lerobot-train's sampler, logging and checkpoints use it unchanged.
 """
 
 import numpy as np
