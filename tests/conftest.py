@@ -12,6 +12,7 @@ torch.set_num_threads(2)
 REPO = Path(__file__).resolve().parents[1]
 PUSHT_ZARR = Path(os.environ.get("PUSHT_ZARR", REPO.parent / "shared/data/pusht/pusht_cchi_v7_replay.zarr"))
 TINY_REPO_ID = "flowpolicies/pusht_tiny"
+TINY_IMAGES_REPO_ID = "flowpolicies/pusht_images_tiny"
 
 
 @pytest.fixture(scope="session")
@@ -30,12 +31,27 @@ def tiny_pusht(tmp_path_factory, pusht_zarr):
     return convert(pusht_zarr, TINY_REPO_ID, root, with_images=False, max_episodes=3)
 
 
-def tiny_train_args(policy_type: str, root: Path, out: Path, steps: int, batch_size: int, save_freq: int) -> list[str]:
-    """`lerobot-train` arguments for a tiny run of the keypoint config on the tiny dataset."""
+@pytest.fixture(scope="session")
+def tiny_pusht_images(tmp_path_factory, pusht_zarr):
+    """The first 3 recorded episodes with images, as LeRobot's lerobot/pusht holds them."""
+    from lerobot_flowpolicies.datasets.pusht_zarr import convert
+
+    root = tmp_path_factory.mktemp("datasets") / "pusht_images_tiny"
+    return convert(pusht_zarr, TINY_IMAGES_REPO_ID, root, with_images=True, max_episodes=3)
+
+
+def tiny_train_args(
+    policy_type: str, root: Path, out: Path, steps: int, batch_size: int, save_freq: int, images: bool = False
+) -> list[str]:
+    """`lerobot-train` arguments for a tiny run of the keypoint config (or the image config, on the CPU) on the
+    tiny dataset."""
+    config = "pusht_image_gpu.json" if images else "pusht_keypoints_cpu.json"
+    device = ["--policy.device=cpu", "--num_workers=0"] if images else []
     return [
-        f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
+        f"--config_path={REPO / 'configs' / config}",
+        *device,
         f"--policy.type={policy_type}",
-        f"--dataset.repo_id={TINY_REPO_ID}",
+        f"--dataset.repo_id={TINY_IMAGES_REPO_ID if images else TINY_REPO_ID}",
         f"--dataset.root={root}",
         "--policy.down_dims=[16,32,64]",
         f"--steps={steps}",

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import REPO, tiny_train_args
+from conftest import REPO, TINY_REPO_ID, tiny_train_args
 from safetensors import safe_open
 
 BIN = Path(sys.executable).parent
@@ -32,21 +32,20 @@ def test_lerobot_discovers_the_plugin_by_itself():
     assert "['flow_unet', 'meanflow_unet', 'regression_unet']" in out
 
 
-def train_tiny(policy_type: str, root: Path, out: Path, *extra: str) -> Path:
-    run(
-        str(BIN / "lerobot-train"), *tiny_train_args(policy_type, root, out, steps=4, batch_size=8, save_freq=4), *extra
-    )
+def train_tiny(policy_type: str, root: Path, out: Path, *extra: str, images: bool = False, steps: int = 4) -> Path:
+    args = tiny_train_args(policy_type, root, out, steps=steps, batch_size=8, save_freq=steps, images=images)
+    run(str(BIN / "lerobot-train"), *args, *extra)
     checkpoint = out / "checkpoints" / "last" / "pretrained_model"
     assert json.loads((checkpoint / "config.json").read_text())["type"] == policy_type
     return checkpoint
 
 
-def eval_one_episode(checkpoint: Path, out: Path, *extra: str) -> dict:
+def eval_one_episode(checkpoint: Path, out: Path, *extra: str, obs_type: str = "environment_state_agent_pos") -> dict:
     run(
         str(BIN / "lerobot-eval"),
         f"--policy.path={checkpoint}",
         "--env.type=pusht",
-        "--env.obs_type=environment_state_agent_pos",
+        f"--env.obs_type={obs_type}",
         "--env.episode_length=16",
         "--eval.n_episodes=1",
         "--eval.batch_size=1",
@@ -70,6 +69,90 @@ def test_train_then_eval(policy_type, eval_flags, tiny_pusht, tmp_path):
     checkpoint = train_tiny(policy_type, tiny_pusht.root, tmp_path / "train")
     overall = eval_one_episode(checkpoint, tmp_path / "eval", *eval_flags)
     assert overall["n_episodes"] == 1 and 0.0 <= overall["avg_max_reward"] <= 1.0
+
+
+@pytest.mark.parametrize("policy_type", ["regression_unet", "flow_unet", "meanflow_unet", "diffusion"])
+def test_the_image_path_trains_and_evaluates_from_pixels(policy_type, tiny_pusht_images, tmp_path):
+    """The image config (ResNet18 from scratch, 84x84 crops) on a dataset with lerobot/pusht's features, at toy
+    size on the CPU, evaluated on what `--env.obs_type=pixels_agent_pos` gives the policy."""
+    data_features = {k for k in tiny_pusht_images.meta.features if k.startswith(("observation", "action"))}
+    assert data_features == {"observation.image", "observation.state", "action"}
+    checkpoint = train_tiny(
+        policy_type, tiny_pusht_images.root, tmp_path / "train", "--policy.down_dims=[16,32,64]", images=True, steps=2
+    )
+    config = json.loads((checkpoint / "config.json").read_text())
+    assert set(config["input_features"]) == {"observation.image", "observation.state"}
+    assert config["input_features"]["observation.image"]["shape"] == [3, 96, 96]
+    flags = ("--policy.num_inference_steps=2",) if policy_type in ("diffusion", "flow_unet") else ()
+    overall = eval_one_episode(checkpoint, tmp_path / "eval", *flags, obs_type="pixels_agent_pos")
+    assert overall["n_episodes"] == 1 and 0.0 <= overall["avg_max_reward"] <= 1.0
+
+
+@pytest.mark.parametrize("policy_type", ["regression_unet", "flow_unet", "meanflow_unet"])
+def test_push_to_hub_publishes_a_checkpoint_that_loads_and_acts_bit_for_bit(policy_type, tiny_pusht, tmp_path):
+    """`lerobot-train --policy.push_to_hub=true`, with the Hub replaced by a folder at its upload call
+    (tests/offline_hub.py): the folder holds the Hub layout and this plugin's model card, `lerobot-eval` loads
+    it, and its actions equal the trained checkpoint's."""
+    import torch
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+    from torch.utils.data import default_collate
+
+    repo_id = f"someone/pusht_tiny_{policy_type}"
+    args = tiny_train_args(policy_type, tiny_pusht.root, tmp_path / "train", steps=4, batch_size=8, save_freq=4)
+    hub = tmp_path / "hub"
+    run(
+        sys.executable,
+        str(REPO / "tests/offline_hub.py"),
+        str(hub),
+        "lerobot-train",
+        *args,
+        "--policy.push_to_hub=true",
+        f"--policy.repo_id={repo_id}",
+    )
+    pushed = hub / repo_id
+    names = {p.name for p in pushed.iterdir()}
+    assert {"config.json", "model.safetensors", "train_config.json", "README.md"} <= names
+    assert {"policy_preprocessor.json", "policy_postprocessor.json"} <= names
+    card = (pushed / "README.md").read_text()
+    for expected in (
+        f"# `{policy_type}` policy for LeRobot",
+        "pip install lerobot_policy_flowpolicies",
+        f"lerobot-eval --policy.path={repo_id} --env.type=pusht --env.obs_type=environment_state_agent_pos",
+        f"Dataset: `{TINY_REPO_ID}` (3 episodes",
+        "Steps: 4, batch size 8",
+        "lerobot-train --config_path=train_config.json",
+        "No evaluation results are recorded",
+    ):
+        assert expected in card, expected
+    assert eval_one_episode(pushed, tmp_path / "eval")["n_episodes"] == 1
+
+    trained = tmp_path / "train" / "checkpoints" / "last" / "pretrained_model"
+    dataset = LeRobotDataset(TINY_REPO_ID, root=tiny_pusht.root)
+    observation = {k: v for k, v in default_collate([dataset[40]]).items() if k.startswith("observation")}
+    actions = []
+    for folder in (trained, pushed):
+        policy = get_policy_class(policy_type).from_pretrained(folder).eval()
+        pre, post = make_pre_post_processors(policy.config, pretrained_path=str(folder))
+        torch.manual_seed(0)
+        actions.append(post(policy.select_action(pre(dict(observation)))))
+    assert torch.equal(*actions)
+
+
+def test_a_bad_value_in_a_checkpoint_is_the_last_line_lerobot_eval_prints(tiny_pusht, tmp_path):
+    checkpoint = train_tiny("flow_unet", tiny_pusht.root, tmp_path / "train")
+    config = json.loads((checkpoint / "config.json").read_text())
+    (checkpoint / "config.json").write_text(json.dumps(config | {"num_inference_steps": 0}))
+    proc = subprocess.run(
+        [str(BIN / "lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=pusht", "--eval.n_episodes=1"],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=300,
+        cwd=REPO,
+    )
+    assert proc.returncode != 0
+    assert "num_inference_steps must be >= 1, got 0" in proc.stderr.strip().splitlines()[-1]
 
 
 def test_reflow_trains_from_a_flow_checkpoint_and_evaluates(tiny_pusht, tmp_path):
@@ -137,4 +220,5 @@ def test_reflow_pairs_hold_the_teachers_solution_for_each_frame_and_train_a_stud
         f"--policy.reflow_pairs_path={pairs}",
         "--policy.num_inference_steps=1",
     )
+    pairs.unlink()  # evaluating (as on another machine, or from the Hub) never needs the table
     assert eval_one_episode(student, tmp_path / "eval")["n_episodes"] == 1

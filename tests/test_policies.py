@@ -1,7 +1,10 @@
+import json
+import shutil
 from pathlib import Path
 
 import pytest
 import torch
+from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.factory import get_policy_class
 from policy_helpers import (
     FORK_FRAMES,
@@ -15,6 +18,7 @@ from policy_helpers import (
     train,
 )
 
+from lerobot_flowpolicies.common.configuration_unet_policy import PolicyConfigError
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
 from lerobot_flowpolicies.flow_unet.reflow_pairs import save_reflow_pairs
 from lerobot_flowpolicies.flows import euler
@@ -144,21 +148,76 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("regression_unet", {"horizon": 10}, "horizon should be an integer multiple"),
         ("meanflow_unet", {"equal_time_fraction": 1.5}, "equal_time_fraction"),
         ("flow_unet", {"n_action_steps": 12}, "n_action_steps"),
-        ("flow_unet", {"reflow_teacher_path": "/nonexistent"}, "no config.json"),
+        ("flow_unet", {"reflow_teacher_steps": 0}, "reflow_teacher_steps must be >= 1"),
+        ("flow_unet", {"reflow_pairs_path": "p", "reflow_teacher_path": "t"}, "Set one of"),
     ],
 )
 def test_bad_configuration_fails_at_config_time(policy_type, overrides, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(PolicyConfigError, match=message):
         tiny_config(policy_type, **overrides)
 
 
-def test_reflow_teacher_must_be_a_flow_unet_of_the_same_shape(tmp_path):
+@pytest.mark.parametrize("policy_type", POLICY_TYPES)
+def test_a_bad_value_in_a_checkpoint_config_names_its_reason(policy_type, tmp_path):
+    """LeRobot builds a checkpoint's config with draccus, which turns a ValueError into its own
+    "Couldn't instantiate class"; the plugin's error passes through with the reason."""
+    tiny_policy(policy_type).save_pretrained(tmp_path)
+    config = json.loads((tmp_path / "config.json").read_text())
+    (tmp_path / "config.json").write_text(json.dumps(config | {"n_action_steps": 12}))
+    with pytest.raises(PolicyConfigError, match=r"n_action_steps \(12\) must be <= horizon - n_obs_steps \+ 1"):
+        PreTrainedConfig.from_pretrained(tmp_path)
+
+
+def test_reflow_files_are_opened_at_the_first_training_step_and_checked_there(tmp_path):
+    missing = tiny_policy("flow_unet", reflow_pairs_path=str(tmp_path / "missing.safetensors"))  # builds
+    with pytest.raises(FileNotFoundError, match="is not a file: draw it with lerobot-flowpolicies-reflow-pairs"):
+        missing.forward(fork_batch(4))
     tiny_policy("meanflow_unet").save_pretrained(tmp_path / "meanflow")
-    with pytest.raises(ValueError, match="must be a flow_unet checkpoint"):
-        tiny_config("flow_unet", reflow_teacher_path=str(tmp_path / "meanflow"))
+    with pytest.raises(TypeError, match="holds a 'meanflow_unet' policy, not a 'flow_unet' policy"):
+        tiny_policy("flow_unet", reflow_teacher_path=str(tmp_path / "meanflow")).forward(fork_batch(4))
     tiny_policy("flow_unet", horizon=16, n_action_steps=8).save_pretrained(tmp_path / "long")
-    with pytest.raises(ValueError, match="horizon=16"):
-        tiny_config("flow_unet", reflow_teacher_path=str(tmp_path / "long"))
+    with pytest.raises(ValueError, match="differ in horizon: 16 vs 8"):
+        tiny_policy("flow_unet", reflow_teacher_path=str(tmp_path / "long")).forward(fork_batch(4))
+
+
+@pytest.mark.parametrize("source", ["reflow_pairs_path", "reflow_teacher_path"])
+def test_a_reflow_student_loads_and_acts_without_its_teacher_or_pairs(source, tmp_path):
+    tiny_policy("flow_unet").save_pretrained(tmp_path / "teacher")
+    pairs = save_reflow_pairs(
+        torch.randn(FORK_FRAMES, 2, HORIZON, 2),
+        torch.randn(FORK_FRAMES, 2, HORIZON, 2),
+        {"horizon": HORIZON, "n_obs_steps": N_OBS},
+        tmp_path / "pairs.safetensors",
+    )
+    path = {"reflow_pairs_path": str(pairs), "reflow_teacher_path": str(tmp_path / "teacher")}[source]
+    student = tiny_policy("flow_unet", num_inference_steps=1, **{source: path})
+    train(student, 2)
+    student.save_pretrained(tmp_path / "student")
+    shutil.rmtree(tmp_path / "teacher")
+    pairs.unlink()
+    loaded = get_policy_class("flow_unet").from_pretrained(tmp_path / "student")
+    assert getattr(loaded.config, source) == path  # kept as a record of how it was trained
+    obs = {k: v[:1, -1] for k, v in fork_batch(1).items() if k.startswith("observation")}
+    noise = torch.randn(1, HORIZON, 2)
+    loaded.reset()
+    student.reset()
+    assert torch.equal(loaded.select_action(dict(obs), noise=noise), student.select_action(dict(obs), noise=noise))
+
+
+@pytest.mark.parametrize("policy_type", POLICY_TYPES)
+@pytest.mark.parametrize("key", ["observation.state", "observation.environment_state"])
+def test_a_non_finite_observation_is_refused_with_its_key(policy_type, key):
+    policy = tiny_policy(policy_type).eval()
+    obs = {k: v[:1, -1] for k, v in fork_batch(1).items() if k.startswith("observation")}
+    policy.select_action(dict(obs))  # a finite observation acts
+    obs[key] = obs[key].clone()
+    obs[key][0, 0] = float("nan")
+    for act in (policy.select_action, policy.predict_action_chunk):
+        with pytest.raises(ValueError, match=f"Observation '{key}' holds non-finite values"):
+            act(dict(obs))
+    obs[key][0, 0] = float("inf")
+    with pytest.raises(ValueError, match="NaN or inf"):
+        policy.select_action(dict(obs))
 
 
 @pytest.mark.parametrize("coupling", ["online_teacher", "fixed_pairs"])
@@ -210,10 +269,9 @@ def test_reflow_pairs_are_read_by_frame_index(tmp_path):
         torch.testing.assert_close(x1[i], action[frame, k])
     with pytest.raises(IndexError, match="outside the reflow pairs' 5 frames"):
         model.reflow_pair(torch.tensor([5]))
+    longer = tiny_policy("flow_unet", horizon=16, reflow_pairs_path=str(pairs)).diffusion
     with pytest.raises(ValueError, match="horizon=8, the student 16"):
-        tiny_config("flow_unet", horizon=16, reflow_pairs_path=str(pairs))
-    with pytest.raises(ValueError, match="Set one of"):
-        tiny_config("flow_unet", reflow_pairs_path=str(pairs), reflow_teacher_path=str(tmp_path))
+        longer.reflow_pair(index)
 
 
 def test_an_interrupted_reflow_pairs_write_leaves_no_table(tmp_path, monkeypatch):

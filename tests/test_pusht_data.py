@@ -42,8 +42,10 @@ def test_keypoints_equal_what_gym_pusht_shows_the_policy(tiny_pusht, pusht_zarr)
     assert moved > 1.0  # px of 512
 
 
-def test_images_are_stored_as_uint8_rgb(tmp_path, pusht_zarr):
+def test_the_image_dataset_holds_the_features_of_lerobot_pusht_as_uint8_rgb(tmp_path, pusht_zarr):
     ds = convert(pusht_zarr, "flowpolicies/pusht_img_tiny", tmp_path / "img", with_images=True, max_episodes=1)
+    data_features = {k for k in ds.meta.features if k.startswith(("observation", "action"))}
+    assert data_features == {"observation.image", "observation.state", "action"}  # no keypoints
     image = ds[0]["observation.image"]
     assert tuple(image.shape) == (3, 96, 96) and 0.0 <= float(image.min()) <= float(image.max()) <= 1.0
     raw = np.asarray(load_pusht_zarr(pusht_zarr)["img"][0])

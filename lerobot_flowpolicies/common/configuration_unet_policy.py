@@ -8,6 +8,16 @@ from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 from lerobot_flowpolicies.flows import TIME_DISTRIBUTIONS
 
 
+class PolicyConfigError(Exception):
+    """A configuration value that this plugin's policies cannot run with.
+
+    Not a ValueError on purpose: draccus, which builds every LeRobot config (from the command line and from a
+    checkpoint's config.json), replaces a TypeError or ValueError raised while building one by its own
+    "Couldn't instantiate class ...", which leaves the reason in the chained traceback only. This error
+    passes through draccus, so its message is the last line the user reads.
+    """
+
+
 @dataclass
 class UnetPolicyConfig(DiffusionConfig):
     """LeRobot's diffusion configuration, reused so that the observation encoder (ResNet18 + spatial
@@ -42,14 +52,17 @@ class UnetPolicyConfig(DiffusionConfig):
     )
 
     def __post_init__(self):
-        super().__post_init__()
+        try:
+            super().__post_init__()
+        except ValueError as e:  # LeRobot's own checks, e.g. a horizon the UNet cannot halve
+            raise PolicyConfigError(str(e)) from e
         if self.n_action_steps > self.horizon - self.n_obs_steps + 1:
-            raise ValueError(
+            raise PolicyConfigError(
                 f"n_action_steps ({self.n_action_steps}) must be <= horizon - n_obs_steps + 1 "
                 f"({self.horizon - self.n_obs_steps + 1})"
             )
         if self.num_inference_steps is not None and self.num_inference_steps < 1:
-            raise ValueError(f"num_inference_steps must be >= 1, got {self.num_inference_steps}")
+            raise PolicyConfigError(f"num_inference_steps must be >= 1, got {self.num_inference_steps}")
 
 
 @dataclass
@@ -62,8 +75,8 @@ class GenerativeUnetConfig(UnetPolicyConfig):
     def __post_init__(self):
         super().__post_init__()
         if self.num_inference_steps is None:
-            raise ValueError("num_inference_steps must be set (network calls per action chunk)")
+            raise PolicyConfigError("num_inference_steps must be set (network calls per action chunk)")
         if self.time_distribution not in TIME_DISTRIBUTIONS:
-            raise ValueError(
+            raise PolicyConfigError(
                 f"Unknown time_distribution {self.time_distribution!r}; choose one of {TIME_DISTRIBUTIONS}"
             )

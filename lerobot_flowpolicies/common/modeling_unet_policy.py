@@ -12,12 +12,24 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F  # noqa: N812
+from huggingface_hub import ModelCard
 from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.train import TrainPipelineConfig
+from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 from lerobot.policies.diffusion.modeling_diffusion import DiffusionModel, DiffusionPolicy
 from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import OBS_PREFIX
 from torch import Tensor
 
 from lerobot_flowpolicies.common.configuration_unet_policy import UnetPolicyConfig
+from lerobot_flowpolicies.common.model_card import dataset_card_fields, make_model_card
+
+
+def check_finite_observations(batch: dict[str, Tensor]) -> None:
+    """Raise if an observation tensor holds NaN or inf: an action computed from it would be garbage."""
+    for key, value in batch.items():
+        if key.startswith(OBS_PREFIX) and value.is_floating_point() and not bool(torch.isfinite(value).all()):
+            raise ValueError(f"Observation {key!r} holds non-finite values (NaN or inf); no action is computed from it")
 
 
 class UnetChunkModel(DiffusionModel):
@@ -90,6 +102,38 @@ class UnetChunkPolicy(DiffusionPolicy):
         self._queues = None
         self.diffusion = self.model_class(config)
         self.reset()
+
+    def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """LeRobot's, after checking that the observation is finite: every observation enters the queue here."""
+        check_finite_observations(batch)
+        return super().select_action(batch, noise=noise)
+
+    def predict_action_chunk(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """LeRobot's, after checking that the observation is finite."""
+        check_finite_observations(batch)
+        return super().predict_action_chunk(batch, noise=noise)
+
+    def generate_model_card(
+        self,
+        dataset_repo_id: str,
+        model_type: str,
+        license: str | None,
+        tags: list[str] | None,
+        cfg: TrainPipelineConfig | None = None,
+        dataset_meta: LeRobotDatasetMetadata | None = None,
+    ) -> ModelCard:
+        """The card `push_model_to_hub` uploads: this plugin's (see `model_card`), not LeRobot's."""
+        training = None if cfg is None else {"steps": cfg.steps, "batch_size": cfg.batch_size, "seed": cfg.seed}
+        dataset = None if dataset_meta is None else dataset_card_fields(dataset_meta)
+        return make_model_card(
+            self.config,
+            dataset_repo_id,
+            license=license,
+            tags=tags,
+            training=training,
+            dataset=dataset,
+            env=None if cfg is None else cfg.env,
+        )
 
     @property
     def nfe_per_chunk(self) -> int:

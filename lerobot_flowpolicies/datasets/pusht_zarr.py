@@ -3,10 +3,14 @@
 Usage:
     lerobot-flowpolicies-convert-pusht --zarr ../shared/data/pusht/pusht_cchi_v7_replay.zarr [--no-images]
 
-The output holds `observation.image` (96x96 RGB, optional), `observation.state` (agent x, y),
-`observation.environment_state` (gym-pusht's 16 keypoint coordinates, computed with gym-pusht's own code
-from the recorded block pose, see `pusht_state`), `action` (2), at 10 fps, one episode per recorded
-demonstration. It is written to a hidden sibling directory and renamed into place only when complete.
+Two datasets, at 10 fps, one episode per recorded demonstration:
+- with images (default, `flowpolicies/pusht`): `observation.image` (96x96 RGB), `observation.state` (agent
+  x, y) and `action` (2): the features of LeRobot's own `lerobot/pusht`, so an image policy sees only what
+  `lerobot-eval --env.obs_type=pixels_agent_pos` gives it;
+- `--no-images` (`flowpolicies/pusht_keypoints`): `observation.state`, `observation.environment_state`
+  (gym-pusht's 16 keypoint coordinates, computed with gym-pusht's own code from the recorded block pose, see
+  `pusht_state`) and `action`: what `--env.obs_type=environment_state_agent_pos` gives.
+It is written to a hidden sibling directory and renamed into place only when complete.
 """
 
 import argparse
@@ -63,7 +67,14 @@ def load_pusht_zarr(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def pusht_features(with_images: bool) -> dict:
-    features = {
+    """The image dataset's features (those of `lerobot/pusht`) or the keypoint dataset's."""
+    if with_images:
+        return {
+            "observation.state": {"dtype": "float32", "shape": (2,), "names": {"motors": ["x", "y"]}},
+            "action": {"dtype": "float32", "shape": (2,), "names": {"motors": ["x", "y"]}},
+            "observation.image": {"dtype": "image", "shape": (96, 96, 3), "names": ["height", "width", "channel"]},
+        }
+    return {
         "observation.state": {"dtype": "float32", "shape": (2,), "names": {"motors": ["x", "y"]}},
         "observation.environment_state": {
             "dtype": "float32",
@@ -72,13 +83,6 @@ def pusht_features(with_images: bool) -> dict:
         },
         "action": {"dtype": "float32", "shape": (2,), "names": {"motors": ["x", "y"]}},
     }
-    if with_images:
-        features["observation.image"] = {
-            "dtype": "image",
-            "shape": (96, 96, 3),
-            "names": ["height", "width", "channel"],
-        }
-    return features
 
 
 def convert(
@@ -121,15 +125,12 @@ def convert(
             images = np.asarray(data["img"][start:end]).round().clip(0, 255).astype(np.uint8) if with_images else None
             for i, frame_idx in enumerate(range(start, end)):
                 state = data["state"][frame_idx]
-                place_state(env, state)
-                frame = {
-                    "observation.state": state[:2],
-                    "observation.environment_state": keypoints(env),
-                    "action": data["action"][frame_idx],
-                    "task": PUSHT_TASK,
-                }
+                frame = {"observation.state": state[:2], "action": data["action"][frame_idx], "task": PUSHT_TASK}
                 if with_images:
                     frame["observation.image"] = images[i]
+                else:
+                    place_state(env, state)
+                    frame["observation.environment_state"] = keypoints(env)
                 dataset.add_frame(frame)
             dataset.save_episode()
         dataset.finalize()

@@ -1,21 +1,9 @@
-import json
 from dataclasses import dataclass
-from pathlib import Path
 
 from lerobot.configs.policies import PreTrainedConfig
 
-from lerobot_flowpolicies.common.configuration_unet_policy import GenerativeUnetConfig
-from lerobot_flowpolicies.flow_unet.reflow_pairs import pairs_metadata
+from lerobot_flowpolicies.common.configuration_unet_policy import GenerativeUnetConfig, PolicyConfigError
 from lerobot_flowpolicies.flows import COUPLINGS
-
-# The teacher's fields that must equal the student's for its actions to be valid training targets.
-REFLOW_MATCHING_FIELDS = (
-    "horizon",
-    "n_obs_steps",
-    "input_features",
-    "output_features",
-    "normalization_mapping",
-)
 
 
 @PreTrainedConfig.register_subclass("flow_unet")
@@ -41,6 +29,9 @@ class FlowUnetConfig(GenerativeUnetConfig):
             every frame of the training dataset, drawn once by `lerobot-flowpolicies-reflow-pairs` (Liu et
             al.'s fixed coupling); each training window takes one of its frame's pairs at random, and a step
             costs what a flow-matching step does.
+
+    The teacher and the pairs table are opened where training first needs them, never when a config is
+    parsed: a reflowed student loads and evaluates on any machine, from the Hub too, without either.
     """
 
     num_inference_steps: int | None = 10
@@ -52,31 +43,10 @@ class FlowUnetConfig(GenerativeUnetConfig):
     def __post_init__(self):
         super().__post_init__()
         if self.coupling not in COUPLINGS:
-            raise ValueError(f"Unknown coupling {self.coupling!r}; choose one of {COUPLINGS}")
+            raise PolicyConfigError(f"Unknown coupling {self.coupling!r}; choose one of {COUPLINGS}")
         if self.reflow_teacher_path is not None and self.reflow_pairs_path is not None:
-            raise ValueError("Set one of reflow_teacher_path (online teacher) and reflow_pairs_path (fixed pairs)")
-        if self.reflow_teacher_path is not None:
-            self._check_reflow_teacher()
-        if self.reflow_pairs_path is not None:
-            self._check_reflow_pairs()
-
-    def _check_reflow_pairs(self) -> None:
-        if not Path(self.reflow_pairs_path).is_file():
-            raise ValueError(f"reflow_pairs_path={self.reflow_pairs_path!r} is not a file")
-        pairs = pairs_metadata(self.reflow_pairs_path)
-        for name in ("horizon", "n_obs_steps"):
-            if pairs[name] != getattr(self, name):
-                raise ValueError(f"Reflow pairs have {name}={pairs[name]}, the student {getattr(self, name)}")
-
-    def _check_reflow_teacher(self) -> None:
+            raise PolicyConfigError(
+                "Set one of reflow_teacher_path (online teacher) and reflow_pairs_path (fixed pairs)"
+            )
         if self.reflow_teacher_steps < 1:
-            raise ValueError(f"reflow_teacher_steps must be >= 1, got {self.reflow_teacher_steps}")
-        config_file = Path(self.reflow_teacher_path) / "config.json"
-        if not config_file.is_file():
-            raise ValueError(f"reflow_teacher_path={self.reflow_teacher_path!r} has no config.json: not a checkpoint")
-        teacher = json.loads(config_file.read_text())
-        if teacher.get("type") != "flow_unet":
-            raise ValueError(f"The reflow teacher must be a flow_unet checkpoint, got type {teacher.get('type')!r}")
-        for name in ("horizon", "n_obs_steps"):
-            if teacher.get(name) != getattr(self, name):
-                raise ValueError(f"Reflow teacher has {name}={teacher.get(name)}, the student {getattr(self, name)}")
+            raise PolicyConfigError(f"reflow_teacher_steps must be >= 1, got {self.reflow_teacher_steps}")

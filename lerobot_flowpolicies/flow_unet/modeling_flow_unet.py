@@ -6,14 +6,19 @@ x_t = (1 - t) x0 + t x1, loss ||v(x_t, t | o) - (x1 - x0)||^2.
 Inference (Alg. 2): K Euler steps from x0 ~ N(0, I).
 """
 
+from pathlib import Path
+
 import torch
 from lerobot.utils.constants import ACTION
 from torch import Tensor
 
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkModel, UnetChunkPolicy
-from lerobot_flowpolicies.flow_unet.configuration_flow_unet import REFLOW_MATCHING_FIELDS, FlowUnetConfig
-from lerobot_flowpolicies.flow_unet.reflow_pairs import load_reflow_pairs
+from lerobot_flowpolicies.flow_unet.configuration_flow_unet import FlowUnetConfig
+from lerobot_flowpolicies.flow_unet.reflow_pairs import load_reflow_pairs, pairs_metadata
 from lerobot_flowpolicies.flows import couple, euler, linear_path, sample_time
+
+# The teacher's fields that must equal the student's for its actions to be valid training targets.
+REFLOW_MATCHING_FIELDS = ("horizon", "n_obs_steps", "input_features", "output_features", "normalization_mapping")
 
 
 class FlowUnetModel(UnetChunkModel):
@@ -54,7 +59,7 @@ class FlowUnetModel(UnetChunkModel):
         `reflow_pairs_path` table, at random. The table is loaded on first use and kept out of the module tree."""
         pairs = self.__dict__.get("_reflow_pairs")
         if pairs is None:
-            pairs = self.__dict__["_reflow_pairs"] = load_reflow_pairs(self.config.reflow_pairs_path)
+            pairs = self.__dict__["_reflow_pairs"] = self._load_reflow_pairs()
         noise, action = pairs
         index = index.cpu()  # the table stays on the CPU; one transfer, then the check reads it there
         if int(index.max()) >= len(noise):
@@ -62,6 +67,19 @@ class FlowUnetModel(UnetChunkModel):
         choice = torch.randint(noise.shape[1], index.shape)
         device = next(self.parameters()).device
         return noise[index, choice].to(device), action[index, choice].to(device)
+
+    def _load_reflow_pairs(self) -> tuple[Tensor, Tensor]:
+        path = Path(self.config.reflow_pairs_path)
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"reflow_pairs_path={str(path)!r} is not a file: draw it with lerobot-flowpolicies-reflow-pairs"
+            )
+        description = pairs_metadata(path)
+        for name in ("horizon", "n_obs_steps"):
+            if description[name] != getattr(self.config, name):
+                student = getattr(self.config, name)
+                raise ValueError(f"Reflow pairs have {name}={description[name]}, the student {student}")
+        return load_reflow_pairs(path)
 
     def reflow_teacher(self) -> "FlowUnetPolicy":
         """The frozen teacher, loaded on first use (so evaluating a reflowed student never needs it).

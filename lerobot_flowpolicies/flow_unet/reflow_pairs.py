@@ -1,27 +1,16 @@
-"""Reflow's coupling drawn once (Liu et al. 2023, Alg. 1): for every frame of a dataset, M noise chunks and
-the teacher's ODE solution from each, in the policy's normalized action space.
-
-    lerobot-flowpolicies-reflow-pairs --teacher PATH --repo-id ID [--root DIR] [--pairs-per-frame 4] --output FILE
+"""The reflow pairs table: for every frame of a dataset, M noise chunks and a teacher's ODE solution from each,
+in the policy's normalized action space (Liu et al. 2023's fixed coupling; drawn by `draw_reflow_pairs`).
 
 A `flow_unet` trained with `--policy.reflow_pairs_path=FILE` on the same dataset takes its (x0, x1) from the
-table by each window's frame `index`, so a reflow step costs what a flow-matching step costs. The online
-teacher (`--policy.reflow_teacher_path`) instead solves the ODE for fresh noise at every step: the limit of
-infinitely many pairs, at `reflow_teacher_steps` extra UNet calls per step.
+table by each window's frame `index`, so a reflow step costs what a flow-matching step costs.
 """
 
-import argparse
 import json
 from pathlib import Path
 
-import torch
-from lerobot.datasets.factory import resolve_delta_timestamps
-from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
-from lerobot.policies.factory import make_pre_post_processors
-from lerobot.utils.constants import OBS_IMAGES
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 from torch import Tensor
-from tqdm import tqdm
 
 
 def pairs_metadata(path: str | Path) -> dict:
@@ -45,77 +34,3 @@ def load_reflow_pairs(path: str | Path) -> tuple[Tensor, Tensor]:
     """noise, action: (num_frames, pairs_per_frame, horizon, action_dim) each; row i belongs to frame index i."""
     tensors = load_file(str(path))
     return tensors["noise"], tensors["action"]
-
-
-@torch.no_grad()
-def generate_reflow_pairs(
-    teacher_path: str | Path,
-    repo_id: str,
-    output: str | Path,
-    root: str | Path | None = None,
-    pairs_per_frame: int = 4,
-    num_steps: int = 10,
-    batch_size: int = 256,
-    seed: int = 0,
-) -> Path:
-    """Solve the teacher's ODE (`num_steps` Euler steps) from `pairs_per_frame` noise chunks for the
-    observation window of every frame of the dataset, and save the table (see `load_reflow_pairs`)."""
-    from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy  # imports this module
-
-    if pairs_per_frame < 1 or num_steps < 1:
-        raise ValueError(f"pairs_per_frame and num_steps must be >= 1, got {pairs_per_frame} and {num_steps}")
-    teacher = FlowUnetPolicy.from_pretrained(teacher_path).eval()
-    config = teacher.config
-    meta = LeRobotDatasetMetadata(repo_id, root=root)
-    dataset = LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(config, meta))
-    preprocessor, _ = make_pre_post_processors(config, pretrained_path=str(teacher_path))
-    shape = (dataset.num_frames, pairs_per_frame, config.horizon, config.action_feature.shape[0])
-    noise, action = torch.randn(shape, generator=torch.Generator().manual_seed(seed)), torch.empty(shape)
-    loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False)
-    for batch in tqdm(loader, desc=f"reflow pairs ({pairs_per_frame} per frame, {num_steps} steps)"):
-        index = batch["index"]
-        batch = preprocessor(batch)
-        if config.image_features:
-            batch[OBS_IMAGES] = torch.stack([batch[key] for key in config.image_features], dim=-4)
-        cond = teacher.diffusion._prepare_global_conditioning(batch).repeat_interleave(pairs_per_frame, dim=0)
-        x0 = noise[index].flatten(0, 1).to(cond.device)
-        action[index] = teacher.diffusion.solve(x0, cond, num_steps).unflatten(0, (-1, pairs_per_frame)).cpu()
-    description = {
-        "teacher": str(teacher_path),
-        "teacher_steps": num_steps,
-        "repo_id": repo_id,
-        "num_frames": dataset.num_frames,
-        "pairs_per_frame": pairs_per_frame,
-        "horizon": config.horizon,
-        "n_obs_steps": config.n_obs_steps,
-        "seed": seed,
-    }
-    return save_reflow_pairs(noise, action, description, output)
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--teacher", required=True, help="a flow_unet pretrained_model folder")
-    parser.add_argument("--repo-id", required=True, help="the LeRobotDataset the student will train on")
-    parser.add_argument("--root", default=None, help="its local folder (default: $HF_LEROBOT_HOME/<repo-id>)")
-    parser.add_argument("--output", required=True, help="the .safetensors file to write")
-    parser.add_argument("--pairs-per-frame", type=int, default=4)
-    parser.add_argument("--num-steps", type=int, default=10, help="the teacher's Euler steps per pair")
-    parser.add_argument("--batch-size", type=int, default=256)
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    path = generate_reflow_pairs(
-        args.teacher,
-        args.repo_id,
-        args.output,
-        args.root,
-        args.pairs_per_frame,
-        args.num_steps,
-        args.batch_size,
-        args.seed,
-    )
-    print(f"Wrote {path}: {json.dumps(pairs_metadata(path))}")
-
-
-if __name__ == "__main__":
-    main()

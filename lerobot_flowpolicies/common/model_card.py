@@ -1,0 +1,94 @@
+"""The Hub model card of a checkpoint of this plugin.
+
+LeRobot's own card (`PreTrainedPolicy.generate_model_card`) is written for its built-in types; a checkpoint of
+a plugin type also has to say that the plugin must be installed to load it, how it samples, and how it was
+trained and evaluated. `lerobot-train --policy.push_to_hub=true` writes this card through
+`UnetChunkPolicy.generate_model_card`; `scripts/export_checkpoint.py` writes it, with measured results, for
+the checkpoints kept in the repository.
+"""
+
+from importlib.resources import files
+
+from huggingface_hub import ModelCard, ModelCardData
+from lerobot import __version__ as lerobot_version
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+from lerobot.envs.configs import EnvConfig
+
+PLUGIN_DISTRIBUTION = "lerobot_policy_flowpolicies"
+
+DESCRIPTIONS = {
+    "regression_unet": "Deterministic regression of the action chunk (mean squared error): one UNet call per chunk.",
+    "flow_unet": (
+        "Flow matching (Lipman et al. 2023; Liu et al. 2023): the UNet is a velocity field, and an action chunk is "
+        "its Euler solution from Gaussian noise in K steps, K UNet calls per chunk "
+        "(`--policy.num_inference_steps=K` at evaluation time)."
+    ),
+    "meanflow_unet": (
+        "MeanFlow (Geng et al. 2025): the UNet predicts the average velocity over a time interval, so one UNet "
+        "call turns noise into an action chunk."
+    ),
+}
+
+
+def dataset_card_fields(meta: LeRobotDatasetMetadata) -> dict:
+    """The training dataset's size, as the card shows it."""
+    return {"episodes": meta.total_episodes, "frames": meta.total_frames, "fps": meta.fps}
+
+
+def make_model_card(
+    config: PreTrainedConfig,
+    dataset_repo_id: str,
+    repo_id: str | None = None,
+    license: str | None = None,
+    tags: list[str] | None = None,
+    training: dict | None = None,
+    dataset: dict | None = None,
+    training_command: str = "lerobot-train --config_path=train_config.json",
+    env: EnvConfig | None = None,
+    results: list[dict] | None = None,
+    results_note: str = "",
+) -> ModelCard:
+    """The card for a checkpoint of `config`'s type, from `model_card_template.md`.
+
+    Args:
+        training: steps, batch_size, seed (LeRobot's `_build_card_context` fields), or None.
+        dataset: episodes, frames, fps of the training dataset, or None.
+        env: the environment it was trained for (the usage example's `--env.*` flags), or None.
+        results: rows with setting, nfe, n_episodes, env_seeds (first, last), pc_success, avg_max_reward.
+        results_note: a line under the results table (how and where they were measured).
+    """
+    policy_type = config.type
+    card_data = ModelCardData(
+        license=license or "apache-2.0",
+        library_name="lerobot",
+        pipeline_tag="robotics",
+        tags=sorted(set(tags or []) | {"robotics", "lerobot", "lerobot-flowpolicies", policy_type}),
+        model_name=policy_type,
+        datasets=dataset_repo_id,
+    )
+    eval_flags = "--env.type=<your_env>" if env is None else f"--env.type={env.type}"
+    if getattr(env, "obs_type", None):
+        eval_flags += f" --env.obs_type={env.obs_type}"
+    return ModelCard.from_template(
+        card_data,
+        template_str=files(__package__).joinpath("model_card_template.md").read_text(encoding="utf-8"),
+        policy_type=policy_type,
+        description=DESCRIPTIONS.get(policy_type, f"A `{policy_type}` policy."),
+        distribution=PLUGIN_DISTRIBUTION,
+        repo_id=repo_id or getattr(config, "repo_id", None) or "<hf_user>/<policy_repo_id>",
+        eval_flags=eval_flags,
+        input_features=config.input_features,
+        output_features=config.output_features,
+        horizon=config.horizon,
+        n_obs_steps=config.n_obs_steps,
+        n_action_steps=config.n_action_steps,
+        num_inference_steps=getattr(config, "num_inference_steps", None) if policy_type != "regression_unet" else 1,
+        dataset_repo_id=dataset_repo_id,
+        dataset=dataset,
+        training=training,
+        lerobot_version=lerobot_version,
+        training_command=training_command,
+        results=results,
+        results_note=results_note,
+    )
