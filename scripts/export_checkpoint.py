@@ -1,0 +1,103 @@
+"""Keep a Push-T study checkpoint in the repository, in the Hub layout, with its model card and measured results.
+
+    python scripts/export_checkpoint.py --run flow_unet [--step 20000]
+
+Copies outputs/pusht_study/<run>/checkpoints/<step>/pretrained_model (config, weights, processors, train
+config: what `save_pretrained` writes) to report/checkpoints/<run>/ and writes its README.md: this plugin's
+model card (`lerobot_flowpolicies.common.model_card`) with the training command of
+report/results/pusht/train_<run>.json and the results of report/results/pusht/<setting>/step_<step>.json
+for every setting of the run. The checkpoint must be the study's own: the losses its trainer logged
+(outputs/pusht_study/<run>.log) must equal the committed ones, or nothing is written. Publish the folder with
+`hf upload <user>/<name> report/checkpoints/<run>`.
+"""
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+from lerobot.envs.configs import EnvConfig
+
+import lerobot_flowpolicies  # noqa: F401  (registers the policy types)
+from lerobot_flowpolicies.common.model_card import dataset_card_fields, make_model_card
+from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint
+from lerobot_flowpolicies.study.train import parse_train_log
+
+REPO = Path(__file__).resolve().parents[1]
+WORK = REPO / "outputs/pusht_study"
+RESULTS = REPO / "report/results/pusht"
+
+
+def relative(command: str) -> str:
+    """A recorded command with this checkout's absolute paths made relative to the repository."""
+    return command.replace(f"{REPO}/", "")
+
+
+def check_logged_losses(run: str) -> None:
+    """Raise unless the retrained run logged the committed run's losses, to the logged digits."""
+    committed = [row["loss"] for row in json.loads((RESULTS / f"train_{run}.json").read_text())["train_log"]]
+    logged = [row["loss"] for row in parse_train_log((WORK / f"{run}.log").read_text())]
+    if logged[: len(committed)] != committed:
+        first = next(i for i, (a, b) in enumerate(zip(logged, committed, strict=False)) if a != b)
+        raise SystemExit(f"{run}: logged loss {first} is {logged[first]}, the committed run's {committed[first]}")
+
+
+def measured_results(run: str, step: int) -> list[dict]:
+    """The committed evaluation of every setting of `run` at `step`, with its setting's network calls."""
+    rows = []
+    for setting, (training_run, overrides) in SETTINGS.items():
+        path = RESULTS / setting / f"step_{step:06d}.json"
+        if training_run == run and path.exists():
+            result = json.loads(path.read_text())
+            rows.append(
+                result | {"nfe": overrides.get("num_inference_steps", 1), "command": relative(result["command"])}
+            )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--run", required=True, help="a training run of the study (lerobot_flowpolicies.study)")
+    parser.add_argument("--step", type=int, default=20_000)
+    args = parser.parse_args()
+    source = checkpoint(WORK, args.run, args.step)
+    if not source.is_dir():
+        raise SystemExit(f"No checkpoint at {source}: train it with python scripts/pusht_study.py")
+    check_logged_losses(args.run)
+    target = REPO / "report/checkpoints" / args.run
+    shutil.rmtree(target, ignore_errors=True)
+    shutil.copytree(source, target)
+
+    config = PreTrainedConfig.from_pretrained(target)
+    train_config = json.loads((target / "train_config.json").read_text())
+    train = json.loads((RESULTS / f"train_{args.run}.json").read_text())
+    repo_id = train_config["dataset"]["repo_id"]
+    results = measured_results(args.run, args.step)
+    revisions = sorted({r["git_revision"][:7] for r in results})
+    env = train_config["env"]
+    card = make_model_card(
+        config,
+        repo_id,
+        repo_id=f"<hf_user>/{args.run}_pusht",
+        training={k: train_config[k] for k in ("steps", "batch_size", "seed")},
+        dataset=dataset_card_fields(LeRobotDatasetMetadata(repo_id)),
+        training_command=relative(train["segments"][0]["command"]),
+        env=EnvConfig.get_choice_class(env["type"])(obs_type=env["obs_type"]),
+        results=results,
+        results_note=(
+            f"`lerobot-eval` on gym-pusht ({results[0]['machine']}; lerobot-flowpolicies revision "
+            f"{', '.join(revisions)}), e.g. `{results[0]['command']}`. Success: the T covers at least 95% of its "
+            "target; average max reward: the Diffusion Policy paper's Push-T score."
+        )
+        if results
+        else "",
+    )
+    card.save(target / "README.md")
+    size = sum(p.stat().st_size for p in target.iterdir()) / 2**20
+    print(f"Wrote {target} ({size:.1f} MB): {', '.join(sorted(p.name for p in target.iterdir()))}")
+
+
+if __name__ == "__main__":
+    main()
