@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# Set up lerobot-flowpolicies on a new machine, then run the short main job (scripts/main_job.sh).
+# Set up lerobot-flowpolicies on a new machine, then run the main job (scripts/main_job.sh).
 #   bash scripts/setup.sh            # venv (.venv) + install + convert the shared Push-T zarr + main job
 #   bash scripts/setup.sh --no-run   # everything but the main job (what CI does)
 # Environment: PYTHON=/path/to/python3.12 to choose the interpreter; PUSHT_ZARR to point at the zarr.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1
+START=$SECONDS
 
 find_python() {
   local candidates=("${PYTHON:-}" python3.13 python3.12 python3)
@@ -43,6 +44,7 @@ if .venv/bin/python -c "import importlib.util, sys; sys.exit(importlib.util.find
 fi
 
 if [ "${1:-}" = "--no-run" ]; then
+  echo "Set up in $((SECONDS - START)) s"
   exit 0
 fi
 ZARR=${PUSHT_ZARR:-../shared/data/pusht/pusht_cchi_v7_replay.zarr}
@@ -51,3 +53,4 @@ if [ ! -d "$LEROBOT_HOME/flowpolicies/pusht_keypoints" ]; then
   .venv/bin/lerobot-flowpolicies-convert-pusht --zarr "$ZARR" --no-images
 fi
 bash scripts/main_job.sh
+echo "scripts/setup.sh finished in $((SECONDS - START)) s (set-up, conversion and main job)"
