@@ -102,6 +102,26 @@ def test_num_inference_steps_is_the_nfe_and_k1_is_one_euler_step():
         torch.testing.assert_close(one_step, euler(lambda x, t: policy.diffusion.velocity(x, t, global_cond), noise, 1))
 
 
+@pytest.mark.parametrize("policy_type", ["flow_unet", "meanflow_unet"])
+def test_the_sampling_temperature_scales_the_prior_noise(policy_type):
+    policy = tiny_policy(policy_type, num_inference_steps=1)
+    batch = fork_batch(4)
+    with torch.no_grad():
+        cond = policy.diffusion._prepare_global_conditioning(batch)
+        torch.manual_seed(7)
+        unit = policy.diffusion.prior_noise(4)  # the default temperature, 1
+        policy.config.sampling_temperature = 0.5
+        torch.manual_seed(7)
+        warm = policy.diffusion.conditional_sample(4, global_cond=cond)
+        torch.testing.assert_close(warm, policy.diffusion.conditional_sample(4, global_cond=cond, noise=0.5 * unit))
+        policy.config.sampling_temperature = 0.0  # deterministic: every chunk starts from zeros
+        zero = torch.zeros(4, HORIZON, 2)
+        cold = policy.diffusion.conditional_sample(4, global_cond=cond)
+        torch.testing.assert_close(cold, policy.diffusion.conditional_sample(4, global_cond=cond, noise=zero))
+    with pytest.raises(PolicyConfigError, match="sampling_temperature must be >= 0"):
+        tiny_config(policy_type, sampling_temperature=-1.0)
+
+
 def test_meanflow_identity_holds_for_an_analytic_flow():
     """dz/dt = z: z_t = z_0 e^t, average velocity u(z, t, t_end) = z (e^h - 1) / h with h = t_end - t."""
     from lerobot_flowpolicies.flows import meanflow_target

@@ -68,12 +68,17 @@ class UnetPolicyConfig(DiffusionConfig):
 @dataclass
 class GenerativeUnetConfig(UnetPolicyConfig):
     """What the sampling policies (flow, MeanFlow) add: a required number of sampling steps (= NFE per
-    chunk, changeable at eval time with `--policy.num_inference_steps=K`) and the training-time law."""
+    chunk, changeable at eval time with `--policy.num_inference_steps=K`), the training-time law, and the
+    sampling temperature: the prior noise is N(0, temperature^2 I) at inference (training always draws
+    N(0, I)); 1 samples the learned distribution, 0 maps the zero chunk deterministically."""
 
     time_distribution: str = "uniform"
+    sampling_temperature: float = 1.0
 
     def __post_init__(self):
         super().__post_init__()
+        if self.sampling_temperature < 0:
+            raise PolicyConfigError(f"sampling_temperature must be >= 0, got {self.sampling_temperature}")
         if self.num_inference_steps is None:
             raise PolicyConfigError("num_inference_steps must be set (network calls per action chunk)")
         if self.time_distribution not in TIME_DISTRIBUTIONS:

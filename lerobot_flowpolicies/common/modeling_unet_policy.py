@@ -54,12 +54,13 @@ class UnetChunkModel(DiffusionModel):
     def prior_noise(
         self, batch_size: int, generator: torch.Generator | None = None, noise: Tensor | None = None
     ) -> Tensor:
-        """`noise` if given, else a (B, horizon, action_dim) standard normal draw."""
+        """`noise` if given, else a (B, horizon, action_dim) normal draw with std `config.sampling_temperature`."""
         if noise is not None:
             return noise
         param = next(self.parameters())
         shape = (batch_size, self.config.horizon, self.config.action_feature.shape[0])
-        return torch.randn(shape, dtype=param.dtype, device=param.device, generator=generator)
+        draw = torch.randn(shape, dtype=param.dtype, device=param.device, generator=generator)
+        return draw * self.config.sampling_temperature
 
     def padding_mask(self, batch: dict[str, Tensor]) -> Tensor | None:
         """(B, horizon, 1): 1 for real actions, 0 for copy-padded ones; None unless the config masks padding."""

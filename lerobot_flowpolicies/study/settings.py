@@ -27,6 +27,10 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "flow_unet_k1": ("flow_unet", {"num_inference_steps": 1}),
     "flow_unet_k2": ("flow_unet", {"num_inference_steps": 2}),
     "flow_unet_k10": ("flow_unet", {"num_inference_steps": 10}),
+    # the prior noise's temperature (std) at sampling time: does a one-step policy gain from wider randomness,
+    # does the ten-step one lose from narrower?
+    "flow_unet_k1_temperature2": ("flow_unet", {"num_inference_steps": 1, "sampling_temperature": 2.0}),
+    "flow_unet_k10_temperature0.5": ("flow_unet", {"num_inference_steps": 10, "sampling_temperature": 0.5}),
     "flow_unet_reflow_k1": ("flow_unet_reflow", {"num_inference_steps": 1}),
     "meanflow_unet_k1": ("meanflow_unet", {"num_inference_steps": 1}),
     "meanflow_unet_equal_wall_k1": ("meanflow_unet_equal_wall", {"num_inference_steps": 1}),
