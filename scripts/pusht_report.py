@@ -2,11 +2,13 @@
 
     python scripts/pusht_report.py
 
-Writes report/results/pusht_table.md (and the same table into report/report.md, between its pusht_table
-markers) and report/figures/pusht_learning_curves.png from whatever results exist (the study can span
-sessions). Success rate with the 68% interval of its Beta(k + 1, n - k + 1) posterior; average max reward
-is the Diffusion Policy paper's Push-T score (max over the episode of min(1, coverage / 0.95)); latency
-and NFE from report/results/benchmark_cpu.json.
+Writes report/results/pusht_table.md and report/results/pusht_paired.md (and the same tables into
+report/report.md, between its pusht_table and pusht_paired markers) and report/figures/pusht_learning_curves.png
+from whatever results exist. Success rate with the 68% interval of its Beta(k + 1, n - k + 1) posterior;
+average max reward is the Diffusion Policy paper's Push-T score (max over the episode of
+min(1, coverage / 0.95)); latency and NFE from report/results/benchmark_cpu.json. The paired table compares
+each setting's final checkpoint with DDPM-100 episode by episode on the env seeds both ran: the episodes only
+one of the two succeeds on, and the two-sided exact sign test on them.
 """
 
 import json
@@ -16,19 +18,36 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-from scipy.stats import beta
+from scipy.stats import beta, binomtest
 
 from lerobot_flowpolicies.study.settings import SETTINGS
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "report/results/pusht"
-TABLE_START, TABLE_END = "<!-- pusht_table -->", "<!-- /pusht_table -->"  # the table's place in report.md
+REFERENCE = "diffusion_ddpm100"  # what the paired table compares every setting with
 
 
 def success_interval(successes: list[bool]) -> tuple[float, float, float]:
     k, n = sum(successes), len(successes)
     posterior = beta(k + 1, n - k + 1)
     return 100 * k / n, 100 * posterior.ppf(0.16), 100 * posterior.ppf(0.84)
+
+
+def paired_row(setting: str, result: dict, reference: dict) -> str:
+    """One row of the paired table: `result` against `reference` on the env seeds both ran."""
+    n = min(result["n_episodes"], reference["n_episodes"])
+    pairs = list(zip(result["successes"][:n], reference["successes"][:n], strict=True))
+    only, only_ref = sum(a and not b for a, b in pairs), sum(b and not a for a, b in pairs)
+    p = binomtest(only, only + only_ref).pvalue if only + only_ref else 1.0
+    both = sum(a and b for a, b in pairs)
+    return f"| {setting} | {result['step']} | {n} | {both} | {only} | {only_ref} | {p:.3f} |"
+
+
+def write_block(report: Path, name: str, table: str) -> None:
+    """Replace what stands between report.md's `<!-- name -->` and `<!-- /name -->` markers by `table`."""
+    start, end = f"<!-- {name} -->", f"<!-- /{name} -->"
+    head, rest = report.read_text().split(start, 1)
+    report.write_text(head + start + "\n" + table + end + rest.split(end, 1)[1])
 
 
 def main() -> None:
@@ -44,6 +63,11 @@ def main() -> None:
         "| chunk latency (batch 1) | train wall | train steps/s |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
+    paired = [
+        f"| setting | step | shared env seeds | both succeed | only this one | only {REFERENCE} | sign test p |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    finals = {}
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for setting in settings:
         runs = [json.loads(p.read_text()) for p in sorted((RESULTS / setting).glob("step_*.json"))]
@@ -61,6 +85,7 @@ def main() -> None:
                 f"| {setting} | {r['step']} | {r['n_episodes']} | {rate:.0f} ({lo:.0f}-{hi:.0f}) "
                 f"| {r['avg_max_reward']:.3f} | {nfe} | {chunk_ms} | {wall} | {speed} |"
             )
+        finals[setting] = runs[-1]
         steps = [r["step"] for r in runs]
         axes[0].plot(steps, [r["avg_max_reward"] for r in runs], marker="o", label=setting)
         axes[1].plot(steps, [100 * sum(r["successes"]) / len(r["successes"]) for r in runs], marker="o", label=setting)
@@ -69,12 +94,13 @@ def main() -> None:
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(REPO / "report/figures/pusht_learning_curves.png", dpi=110)
-    table = "\n".join(lines) + "\n"
-    (REPO / "report/results/pusht_table.md").write_text(table)
-    report = REPO / "report/report.md"
-    head, rest = report.read_text().split(TABLE_START, 1)
-    report.write_text(head + TABLE_START + "\n" + table + TABLE_END + rest.split(TABLE_END, 1)[1])
-    print("\n".join(lines))
+    if REFERENCE in finals:
+        paired += [paired_row(s, r, finals[REFERENCE]) for s, r in finals.items() if s != REFERENCE]
+    for name, rows in (("pusht_table", lines), ("pusht_paired", paired)):
+        table = "\n".join(rows) + "\n"
+        (REPO / f"report/results/{name}.md").write_text(table)
+        write_block(REPO / "report/report.md", name, table)
+        print(table)
 
 
 if __name__ == "__main__":

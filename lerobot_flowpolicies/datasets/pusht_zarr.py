@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import zarr
+from datasets.utils.logging import disable_progress_bar
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.utils.constants import HF_LEROBOT_HOME
 from tqdm import tqdm
@@ -156,6 +157,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--max-episodes", type=int, default=None, help="convert only the first N episodes")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing output directory")
     args = parser.parse_args(argv)
+    disable_progress_bar()  # one bar per episode from Hugging Face datasets; ours counts the episodes
     try:
         ds = convert(args.zarr, args.repo_id, args.root, not args.no_images, args.max_episodes, args.overwrite)
     except (PushTZarrError, FileExistsError) as e:
