@@ -22,7 +22,7 @@ from lerobot.envs.configs import EnvConfig
 
 import lerobot_flowpolicies  # noqa: F401  (registers the policy types)
 from lerobot_flowpolicies.common.model_card import dataset_card_fields, make_model_card
-from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint
+from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint, nfe
 from lerobot_flowpolicies.study.train import parse_train_log
 
 REPO = Path(__file__).resolve().parents[1]
@@ -36,24 +36,25 @@ def relative(command: str) -> str:
 
 
 def check_logged_losses(run: str) -> None:
-    """Raise unless the retrained run logged the committed run's losses, to the logged digits."""
+    """Raise unless the retrained run logged the committed run's losses, to the logged digits (the study's
+    trainer starts a fresh log with a fresh run)."""
     committed = [row["loss"] for row in json.loads((RESULTS / f"train_{run}.json").read_text())["train_log"]]
     logged = [row["loss"] for row in parse_train_log((WORK / f"{run}.log").read_text())]
-    if logged[: len(committed)] != committed:
-        first = next(i for i, (a, b) in enumerate(zip(logged, committed, strict=False)) if a != b)
-        raise SystemExit(f"{run}: logged loss {first} is {logged[first]}, the committed run's {committed[first]}")
+    if len(logged) != len(committed):
+        raise SystemExit(f"{run}: the log holds {len(logged)} losses, the committed run {len(committed)}")
+    for i, (ours, theirs) in enumerate(zip(logged, committed, strict=True)):
+        if ours != theirs:
+            raise SystemExit(f"{run}: logged loss {i} is {ours}, the committed run's {theirs}")
 
 
 def measured_results(run: str, step: int) -> list[dict]:
     """The committed evaluation of every setting of `run` at `step`, with its setting's network calls."""
     rows = []
-    for setting, (training_run, overrides) in SETTINGS.items():
+    for setting, (training_run, _) in SETTINGS.items():
         path = RESULTS / setting / f"step_{step:06d}.json"
         if training_run == run and path.exists():
             result = json.loads(path.read_text())
-            rows.append(
-                result | {"nfe": overrides.get("num_inference_steps", 1), "command": relative(result["command"])}
-            )
+            rows.append(result | {"nfe": nfe(setting), "command": relative(result["command"])})
     return rows
 
 
@@ -76,6 +77,7 @@ def main() -> None:
     repo_id = train_config["dataset"]["repo_id"]
     results = measured_results(args.run, args.step)
     revisions = sorted({r["git_revision"][:7] for r in results})
+    machines = sorted({r["machine"] for r in results})
     env = train_config["env"]
     card = make_model_card(
         config,
@@ -87,7 +89,7 @@ def main() -> None:
         env=EnvConfig.get_choice_class(env["type"])(obs_type=env["obs_type"]),
         results=results,
         results_note=(
-            f"`lerobot-eval` on gym-pusht ({results[0]['machine']}; lerobot-flowpolicies revision "
+            f"`lerobot-eval` on gym-pusht ({'; '.join(machines)}; lerobot-flowpolicies revision "
             f"{', '.join(revisions)}), e.g. `{results[0]['command']}`. Success: the T covers at least 95% of its "
             "target; average max reward: the Diffusion Policy paper's Push-T score."
         )

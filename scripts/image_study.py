@@ -44,7 +44,7 @@ from lerobot.policies.factory import get_policy_class
 
 import lerobot_flowpolicies  # noqa: F401  (registers flow_unet)
 from lerobot_flowpolicies.datasets.pusht_zarr import DEFAULT_REPO_ID, convert
-from lerobot_flowpolicies.study.machine import describe_machine, usable_cpu_cores
+from lerobot_flowpolicies.study.machine import describe_machine, git_revision, usable_cpu_cores
 from lerobot_flowpolicies.study.settings import SETTINGS, TRAININGS, policy_flags
 from lerobot_flowpolicies.study.train import parse_train_log
 
@@ -66,15 +66,6 @@ def console_script(name: str) -> str:
     if found is None:
         raise SystemExit(f"{name} is neither beside {sys.executable} nor on PATH")
     return found
-
-
-def git_revision() -> str | None:
-    """HEAD of this checkout, else $GIT_REVISION (the device's copy of the tree has no .git), else None."""
-    if shutil.which("git"):
-        proc = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=REPO)
-        if proc.returncode == 0:
-            return proc.stdout.strip()
-    return os.environ.get("GIT_REVISION")
 
 
 def device_name(device: str) -> str:
@@ -247,7 +238,7 @@ def main() -> None:
         "machine": describe_machine(),
         "torch": torch.__version__,
         "lerobot": version("lerobot"),
-        "git_revision": git_revision(),
+        "git_revision": git_revision(REPO),
         "command": " ".join([Path(sys.executable).name, *sys.argv]),
         "time_budget_s": args.time_budget_s,
     }

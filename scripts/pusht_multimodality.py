@@ -12,8 +12,8 @@ that learned the split covers both groups. Each panel is labelled with the sprea
 actions (RMS distance to their mean, pixels of the 512 x 512 workspace). Writes
 report/figures/pusht_multimodality.png (or --figure) and report/results/pusht_multimodality.json (frames,
 spreads; settings not drawn this time keep theirs). The sampled chunks are kept in
-report/results/pusht_multimodality_chunks.npz, so that a setting whose checkpoint is gone (they are not kept
-between sessions) is drawn again from its saved samples. Each setting's samples are seeded alike.
+report/results/pusht_multimodality_chunks.npz, so that a setting whose checkpoint is gone (checkpoints are not
+committed) is drawn again from its saved samples. Each setting's samples are seeded alike.
 """
 
 import argparse

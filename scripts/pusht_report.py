@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from scipy.stats import beta, binomtest
 
-from lerobot_flowpolicies.study.settings import SETTINGS
+from lerobot_flowpolicies.study.settings import SETTINGS, nfe
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "report/results/pusht"
@@ -40,7 +40,8 @@ def paired_row(setting: str, result: dict, reference: dict) -> str:
     only, only_ref = sum(a and not b for a, b in pairs), sum(b and not a for a, b in pairs)
     p = binomtest(only, only + only_ref).pvalue if only + only_ref else 1.0
     both = sum(a and b for a, b in pairs)
-    return f"| {setting} | {result['step']} | {n} | {both} | {only} | {only_ref} | {p:.3f} |"
+    p_text = "<0.001" if p < 0.001 else f"{p:.3f}"
+    return f"| {setting} | {result['step']} | {n} | {both} | {only} | {only_ref} | {p_text} |"
 
 
 def write_block(report: Path, name: str, table: str) -> None:
@@ -74,7 +75,6 @@ def main() -> None:
         train_path = RESULTS / f"train_{runs[0]['training_run']}.json"
         train = json.loads(train_path.read_text()) if train_path.exists() else None
         bench_row = latency.get(setting)
-        nfe = bench_row["nfe_per_chunk"] if bench_row else ""
         chunk_ms = f"{bench_row['chunk_latency_ms_median']:.1f} ms" if bench_row else ""
         for r in runs:
             rate, lo, hi = success_interval(r["successes"])
@@ -83,7 +83,7 @@ def main() -> None:
             speed = f"{train['logged_steps_per_s']:.2f}" if final else ""
             lines.append(
                 f"| {setting} | {r['step']} | {r['n_episodes']} | {rate:.0f} ({lo:.0f}-{hi:.0f}) "
-                f"| {r['avg_max_reward']:.3f} | {nfe} | {chunk_ms} | {wall} | {speed} |"
+                f"| {r['avg_max_reward']:.3f} | {nfe(setting)} | {chunk_ms} | {wall} | {speed} |"
             )
         finals[setting] = runs[-1]
         steps = [r["step"] for r in runs]

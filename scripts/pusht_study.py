@@ -34,7 +34,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from lerobot_flowpolicies.study import settings
-from lerobot_flowpolicies.study.machine import describe_machine
+from lerobot_flowpolicies.study.machine import describe_machine, git_revision
 from lerobot_flowpolicies.study.media import video_to_gif
 from lerobot_flowpolicies.study.settings import REFLOW_TEACHER, SETTINGS, TRAININGS, policy_flags, run_steps
 from lerobot_flowpolicies.study.train import parse_train_log
@@ -51,10 +51,6 @@ BIN = Path(sys.executable).parent
 MACHINE = describe_machine()
 POLL_S = 10  # seconds between the runner's looks for a new checkpoint and for the PAUSE file
 PAUSE_POLL_S = 5  # seconds between its looks for the PAUSE file's removal
-
-
-def git_revision() -> str:
-    return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=REPO).stdout.strip()
 
 
 def write_result(path: Path, data: dict) -> None:
@@ -75,7 +71,7 @@ def saved_step(run: str) -> int:
 
 def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: list[str]) -> None:
     """Append the training segment (from_step, to_step] with its wall time (eval pauses excluded) to
-    report/results/pusht/train_<run>.json, so that a run cut off between sessions keeps its cost."""
+    report/results/pusht/train_<run>.json, so that a run cut off and resumed keeps its cost."""
     info_path = RESULTS / f"train_{run}.json"
     info = json.loads(info_path.read_text()) if info_path.exists() else {"run": run, "segments": []}
     if to_step <= info.get("steps_done", 0):  # retrained (as a reflow teacher): keep the first run's cost
@@ -90,7 +86,7 @@ def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: lis
             "command": " ".join(cmd),
             # median over log intervals: robust to an interval that held a pause (SIGSTOP)
             "logged_step_s": statistics.median(r["update_s"] + r["data_s"] for r in logged),
-            "git_revision": git_revision(),
+            "git_revision": git_revision(REPO),
             "machine": MACHINE,
         }
     )
@@ -119,7 +115,7 @@ def draw_reflow_pairs(run: str, steps: int) -> None:
     with open(WORK / "reflow_pairs.log", "w") as log:
         subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
     wall = time.perf_counter() - start
-    pairs = {"wall_s": wall, "command": " ".join(cmd), "git_revision": git_revision(), "machine": MACHINE}
+    pairs = {"wall_s": wall, "command": " ".join(cmd), "git_revision": git_revision(REPO), "machine": MACHINE}
     write_result(RESULTS / f"train_{run}.json", {"run": run, "segments": [], "wall_s": wall, "reflow_pairs": pairs})
 
 
@@ -190,6 +186,7 @@ def trainer_command(run: str, steps: int, budget: int) -> list[str]:
             f"--config_path={out / 'checkpoints/last/pretrained_model/train_config.json'}",
         ]
     shutil.rmtree(out, ignore_errors=True)
+    (WORK / f"{run}.log").unlink(missing_ok=True)  # the log of the run this one replaces
     if uses_reflow_pairs(run) and not REFLOW_PAIRS.exists():
         draw_reflow_pairs(run, budget)
     policy_type, overrides = TRAININGS[run]
@@ -220,6 +217,7 @@ def trainer_process(run: str, cmd: list[str]) -> Iterator[subprocess.Popen]:
     finally:
         if trainer.poll() is None:
             trainer.terminate()
+            trainer.wait()
     if trainer.returncode != 0:
         raise SystemExit(f"training {run} failed (exit {trainer.returncode}); see {log_path}")
 
@@ -308,7 +306,7 @@ def evaluate(setting: str, step: int, n_episodes: int, final: bool) -> None:
         "avg_max_reward": info["overall"]["avg_max_reward"],
         "eval_wall_s": wall,
         "command": " ".join(cmd),
-        "git_revision": git_revision(),
+        "git_revision": git_revision(REPO),
         "machine": MACHINE,
         "gifs": [],
     }

@@ -139,8 +139,11 @@ def test_push_to_hub_publishes_a_checkpoint_that_loads_and_acts_bit_for_bit(poli
     assert torch.equal(*actions)
 
 
-def test_a_bad_value_in_a_checkpoint_is_the_last_line_lerobot_eval_prints(tiny_pusht, tmp_path):
-    checkpoint = train_tiny("flow_unet", tiny_pusht.root, tmp_path / "train")
+def test_a_bad_value_in_a_checkpoint_is_the_last_line_lerobot_eval_prints(tmp_path):
+    from policy_helpers import tiny_policy
+
+    checkpoint = tmp_path / "checkpoint"
+    tiny_policy("flow_unet").save_pretrained(checkpoint)
     config = json.loads((checkpoint / "config.json").read_text())
     (checkpoint / "config.json").write_text(json.dumps(config | {"num_inference_steps": 0}))
     proc = subprocess.run(

@@ -3,7 +3,7 @@
 Training (Lipman et al. 2023, Alg. 1): x0 ~ N(0, I), x1 = action chunk, a coupling between them (for reflow,
 x1 is the teacher's ODE solution from x0: online, or a pair drawn once, see `reflow_pairs`), t ~ p(t),
 x_t = (1 - t) x0 + t x1, loss ||v(x_t, t | o) - (x1 - x0)||^2.
-Inference (Alg. 2): K Euler steps from x0 ~ N(0, I).
+Inference (Alg. 2): K Euler steps from x0 ~ N(0, T^2 I), T = `sampling_temperature` (1 by default).
 """
 
 from pathlib import Path

@@ -1,7 +1,9 @@
-"""The machine a result was measured on, in words: what the study scripts record as each result's `machine`."""
+"""Where a result was measured: the machine, in words, and the git revision, as the study scripts record them."""
 
 import os
 import platform
+import shutil
+import subprocess
 from pathlib import Path
 
 import torch
@@ -36,3 +38,12 @@ def describe_machine(torch_threads: int | None = None) -> str:
     cpu = f"{cpu_model()} ({platform.machine()}, {platform.system()}), {usable_cpu_cores()} CPU cores"
     threads = "" if torch_threads is None else f", {torch_threads} torch threads"
     return f"{cpu}{threads}, {cuda_gpus()}"
+
+
+def git_revision(repo: Path) -> str | None:
+    """HEAD of the checkout at `repo`, else $GIT_REVISION (for a copy without .git), else None."""
+    if shutil.which("git"):
+        proc = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=repo)
+        if proc.returncode == 0:
+            return proc.stdout.strip()
+    return os.environ.get("GIT_REVISION")

@@ -37,6 +37,11 @@ SETTINGS: dict[str, tuple[str, dict]] = {
 }
 
 
+def nfe(setting: str) -> int:
+    """Network calls per action chunk of `setting`: its `num_inference_steps`, else 1 (regression)."""
+    return SETTINGS[setting][1].get("num_inference_steps", 1)
+
+
 def policy_flags(overrides: dict) -> list[str]:
     """{"num_inference_steps": 1} -> ["--policy.num_inference_steps=1"]."""
     return [f"--policy.{key}={value}" for key, value in overrides.items()]
