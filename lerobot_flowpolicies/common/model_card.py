@@ -83,7 +83,7 @@ def make_model_card(
         horizon=config.horizon,
         n_obs_steps=config.n_obs_steps,
         n_action_steps=config.n_action_steps,
-        num_inference_steps=getattr(config, "num_inference_steps", None) if policy_type != "regression_unet" else 1,
+        num_inference_steps=config.num_inference_steps or 1,  # regression leaves it unset: one call
         dataset_repo_id=dataset_repo_id,
         dataset=dataset,
         training=training,
