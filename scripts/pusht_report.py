@@ -6,9 +6,9 @@ Writes report/results/pusht_table.md and report/results/pusht_paired.md (and the
 report/report.md, between its pusht_table and pusht_paired markers) and report/figures/pusht_learning_curves.png
 from whatever results exist. Success rate with the 68% interval of its Beta(k + 1, n - k + 1) posterior;
 average max reward is the Diffusion Policy paper's Push-T score (max over the episode of
-min(1, coverage / 0.95)); latency and NFE from report/results/benchmark_cpu.json. The paired table compares
-each setting's final checkpoint with DDPM-100 episode by episode on the env seeds both ran: the episodes only
-one of the two succeeds on, and the two-sided exact sign test on them.
+min(1, coverage / 0.95)); NFE from the setting, latency from report/results/benchmark_cpu.json. The paired
+table compares each setting's final checkpoint with DDPM-100 episode by episode on the env seeds both ran: the
+episodes only one of the two succeeds on, and the two-sided exact sign test on them.
 """
 
 import json
