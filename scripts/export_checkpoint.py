@@ -6,9 +6,9 @@ Copies outputs/pusht_study/<run>/checkpoints/<step>/pretrained_model (config, we
 config: what `save_pretrained` writes) to report/checkpoints/<run>/ and writes its README.md: this plugin's
 model card (`lerobot_flowpolicies.common.model_card`) with the training command of
 report/results/pusht/train_<run>.json and the results of report/results/pusht/<setting>/step_<step>.json
-for every setting of the run. The checkpoint must be the study's own: the losses its trainer logged
-(outputs/pusht_study/<run>.log) must equal the committed ones, or nothing is written. Publish the folder with
-`hf upload <user>/<name> report/checkpoints/<run>`.
+(and episodes500_step_<step>.json) for every setting of the run. The checkpoint must be the study's own:
+the losses its trainer logged (outputs/pusht_study/<run>.log) must equal the committed ones, or nothing is
+written. Publish the folder with `hf upload <user>/<name> report/checkpoints/<run>`.
 """
 
 import argparse
@@ -48,11 +48,12 @@ def check_logged_losses(run: str) -> None:
 
 
 def measured_results(run: str, step: int) -> list[dict]:
-    """The committed evaluation of every setting of `run` at `step`, with its setting's network calls."""
+    """The committed evaluations (100 episodes, and 500 where run) of every setting of `run` at `step`, with
+    its setting's network calls."""
     rows = []
     for setting, (training_run, _) in SETTINGS.items():
-        path = RESULTS / setting / f"step_{step:06d}.json"
-        if training_run == run and path.exists():
+        paths = sorted((RESULTS / setting).glob(f"*step_{step:06d}.json"), reverse=True)  # step_ before episodes
+        for path in paths if training_run == run else []:
             result = json.loads(path.read_text())
             rows.append(result | {"nfe": nfe(setting), "command": relative(result["command"])})
     return rows

@@ -9,16 +9,19 @@ is recorded in report/results/pusht/train_<run>.json as soon as it is saved. Eac
 lerobot-eval at 25% and 50% of the budget (50 episodes) and at 100% (100 episodes), on the same env seeds for
 all, as soon as that checkpoint exists, with the trainer paused meanwhile; its result (per-episode outcomes,
 command, git revision, machine) is written to report/results/pusht/<setting>/step_<N>.json, and the final
-evaluation's first two rollouts to report/gifs/. Whatever exists is skipped. `touch outputs/pusht_study/PAUSE`
-pauses training (not counted in its wall time) until the file is removed.
+evaluation's first two rollouts to report/gifs/. The settings of `settings.LARGE_EVAL` are evaluated once
+more at their final checkpoint on 500 episodes (episodes500_step_<N>.json). Whatever exists is skipped.
+`touch outputs/pusht_study/PAUSE` pauses training (not counted in its wall time) until the file is removed.
 
 The runner writes files and commits nothing; commit its results afterwards, e.g.
 `git add report/results report/gifs && git commit -m "Push-T study: ..."`.
 
-Reflow draws its fixed pairs (`lerobot-flowpolicies-reflow-pairs`, timed as part of its training) from the
-flow_unet run's final checkpoint, which is not in git: where neither exists, flow_unet is retrained first
-(its recorded cost and results are kept). An equal-wall-time run (`settings.EQUAL_WALL`) trains for the steps
-that report/results/benchmark_cpu.json's step times give it.
+Reflow draws its fixed pairs (`lerobot-flowpolicies-reflow-pairs`, timed as part of its training) from a
+checkpoint of the flow_unet run (`settings.REFLOW_TEACHER_FRACTION`), which is not in git: where neither
+exists, flow_unet is retrained first (its recorded cost and results are kept). A warm-started reflow run
+also starts from that checkpoint's weights and trains for the rest of the budget; the teacher's training up to
+that checkpoint is recorded with it. An equal-wall-time run (`settings.EQUAL_WALL`) trains for the steps that
+report/results/benchmark_cpu.json's step times give it.
 """
 
 import argparse
@@ -36,7 +39,16 @@ from pathlib import Path
 from lerobot_flowpolicies.study import settings
 from lerobot_flowpolicies.study.machine import describe_machine, git_revision
 from lerobot_flowpolicies.study.media import video_to_gif
-from lerobot_flowpolicies.study.settings import REFLOW_TEACHER, SETTINGS, TRAININGS, policy_flags, run_steps
+from lerobot_flowpolicies.study.settings import (
+    LARGE_EVAL,
+    LARGE_EVAL_EPISODES,
+    REFLOW_TEACHER,
+    SETTINGS,
+    TRAININGS,
+    policy_flags,
+    run_steps,
+    teacher_step,
+)
 from lerobot_flowpolicies.study.train import parse_train_log
 
 REPO = Path(__file__).resolve().parents[1]
@@ -44,7 +56,6 @@ RESULTS = REPO / "report/results/pusht"
 GIFS = REPO / "report/gifs"
 WORK = REPO / "outputs/pusht_study"
 PAUSE = WORK / "PAUSE"
-REFLOW_PAIRS = WORK / "reflow_pairs.safetensors"
 DATASET = json.loads((REPO / "configs/pusht_keypoints_cpu.json").read_text())["dataset"]["repo_id"]
 EVAL_SEED = 100_000
 BIN = Path(sys.executable).parent
@@ -61,6 +72,16 @@ def write_result(path: Path, data: dict) -> None:
 
 def checkpoint(run: str, step: int) -> Path:
     return settings.checkpoint(WORK, run, step)
+
+
+def reflow_pairs(step: int) -> Path:
+    """The reflow pairs table drawn from the teacher's checkpoint at `step`."""
+    return WORK / f"reflow_pairs_{step:06d}.safetensors"
+
+
+def result_path(setting: str, step: int, n_episodes: int) -> Path:
+    prefix = f"episodes{n_episodes}_" if n_episodes == LARGE_EVAL_EPISODES else ""
+    return RESULTS / setting / f"{prefix}step_{step:06d}.json"
 
 
 def saved_step(run: str) -> int:
@@ -101,22 +122,38 @@ def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: lis
     write_result(info_path, info)
 
 
-def draw_reflow_pairs(run: str, steps: int) -> None:
-    """Draw the reflow pairs table from the teacher's final checkpoint, and record its wall time as part of
-    `run`'s training cost (report/results/pusht/train_<run>.json)."""
+def draw_reflow_pairs(run: str, step: int) -> None:
+    """Draw the reflow pairs table from the teacher's checkpoint at `step`, and record its wall time as part
+    of `run`'s training cost (report/results/pusht/train_<run>.json)."""
     cmd = [
         str(BIN / "lerobot-flowpolicies-reflow-pairs"),
-        f"--teacher={checkpoint(REFLOW_TEACHER, steps)}",
+        f"--teacher={checkpoint(REFLOW_TEACHER, step)}",
         f"--repo-id={DATASET}",
-        f"--output={REFLOW_PAIRS}",
+        f"--output={reflow_pairs(step)}",
     ]
     print(f"[study] drawing reflow pairs: {' '.join(cmd)}", flush=True)
     start = time.perf_counter()
-    with open(WORK / "reflow_pairs.log", "w") as log:
+    with open(WORK / f"reflow_pairs_{step:06d}.log", "w") as log:
         subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
     wall = time.perf_counter() - start
-    pairs = {"wall_s": wall, "command": " ".join(cmd), "git_revision": git_revision(REPO), "machine": MACHINE}
-    write_result(RESULTS / f"train_{run}.json", {"run": run, "segments": [], "wall_s": wall, "reflow_pairs": pairs})
+    pairs = {
+        "teacher_step": step,
+        "wall_s": wall,
+        "command": " ".join(cmd),
+        "git_revision": git_revision(REPO),
+        "machine": MACHINE,
+    }
+    info = {"run": run, "segments": [], "wall_s": wall, "reflow_pairs": pairs}
+    if settings.warm_started(run):
+        info["warm_start"] = teacher_cost(step)
+    write_result(RESULTS / f"train_{run}.json", info)
+
+
+def teacher_cost(step: int) -> dict:
+    """The teacher's recorded training up to `step`: the part of the budget a warm-started student inherits."""
+    teacher = json.loads((RESULTS / f"train_{REFLOW_TEACHER}.json").read_text())
+    segments = [s for s in teacher["segments"] if s["to_step"] <= step]
+    return {"run": REFLOW_TEACHER, "steps": step, "wall_s": sum(s["wall_s"] for s in segments)}
 
 
 def uses_reflow_pairs(run: str) -> bool:
@@ -153,24 +190,27 @@ def hold_while_pause_requested(trainer: subprocess.Popen) -> float:
     return held
 
 
-def evaluation_points(steps: int) -> list[tuple[int, int]]:
-    """(step, n_episodes): 50 episodes at 25% and 50% of the run's steps, 100 at the end."""
-    return [(steps // 4, 50), (steps // 2, 50), (steps, 100)]
+def evaluation_points(setting: str, steps: int) -> list[tuple[int, int]]:
+    """(step, n_episodes): 50 episodes at 25% and 50% of the run's steps, 100 at the end, and for a
+    `LARGE_EVAL` setting 500 more at the end."""
+    large = [(steps, LARGE_EVAL_EPISODES)] if setting in LARGE_EVAL else []
+    return [(steps // 4, 50), (steps // 2, 50), (steps, 100), *large]
 
 
 def results_missing(run: str, steps: int) -> bool:
     return any(
-        not (RESULTS / setting / f"step_{step:06d}.json").exists()
+        not result_path(setting, step, n).exists()
         for setting in settings_of(run)
-        for step, _ in evaluation_points(steps)
+        for step, n in evaluation_points(setting, steps)
     )
 
 
 def evaluate_ready(run: str, steps: int) -> None:
-    """Evaluate every setting of `run` at each evaluation point whose checkpoint exists and result does not."""
-    for step, n_episodes in evaluation_points(steps):
-        for setting in settings_of(run):
-            evaluate(setting, step, n_episodes, final=step == steps)
+    """Evaluate every setting of `run` at each evaluation point whose checkpoint exists and result does not,
+    the 100-episode points of all settings before any 500-episode one."""
+    points = [(step, n, setting) for setting in settings_of(run) for step, n in evaluation_points(setting, steps)]
+    for step, n_episodes, setting in sorted(points, key=lambda p: (p[1] == LARGE_EVAL_EPISODES, p[0])):
+        evaluate(setting, step, n_episodes, final=step == steps and n_episodes != LARGE_EVAL_EPISODES)
 
 
 def trainer_command(run: str, steps: int, budget: int) -> list[str]:
@@ -187,8 +227,12 @@ def trainer_command(run: str, steps: int, budget: int) -> list[str]:
         ]
     shutil.rmtree(out, ignore_errors=True)
     (WORK / f"{run}.log").unlink(missing_ok=True)  # the log of the run this one replaces
-    if uses_reflow_pairs(run) and not REFLOW_PAIRS.exists():
-        draw_reflow_pairs(run, budget)
+    fill = {}
+    if uses_reflow_pairs(run):
+        step = teacher_step(run, budget)
+        fill = {"pairs": reflow_pairs(step), "teacher": checkpoint(REFLOW_TEACHER, step)}
+        if not fill["pairs"].exists():
+            draw_reflow_pairs(run, step)
     policy_type, overrides = TRAININGS[run]
     return [
         sys.executable,
@@ -196,7 +240,7 @@ def trainer_command(run: str, steps: int, budget: int) -> list[str]:
         "lerobot_flowpolicies.study.train",
         f"--config_path={REPO / 'configs/pusht_keypoints_cpu.json'}",
         f"--policy.type={policy_type}",
-        *policy_flags({k: str(v).format(pairs=REFLOW_PAIRS) for k, v in overrides.items()}),
+        *policy_flags({k: str(v).format(**fill) for k, v in overrides.items()}),
         f"--steps={steps}",
         f"--save_freq={steps // 4}",
         "--seed=1000",
@@ -255,7 +299,7 @@ def train(run: str, steps: int, budget: int) -> None:
 
 def train_and_evaluate(run: str, steps: int, budget: int) -> None:
     """Train `run` to `steps` unless its final checkpoint exists, then evaluate whatever is still missing.
-    `budget` is the study's step budget (the reflow teacher's final step)."""
+    `budget` is the study's step budget."""
     if not checkpoint(run, steps).is_dir():
         train(run, steps, budget)
     evaluate_ready(run, steps)
@@ -263,10 +307,10 @@ def train_and_evaluate(run: str, steps: int, budget: int) -> None:
 
 def evaluate(setting: str, step: int, n_episodes: int, final: bool) -> None:
     run, overrides = SETTINGS[setting]
-    path = RESULTS / setting / f"step_{step:06d}.json"
+    path = result_path(setting, step, n_episodes)
     if path.exists() or not checkpoint(run, step).is_dir():
         return
-    out = WORK / "eval" / setting / f"{step:06d}"
+    out = WORK / "eval" / setting / f"{step:06d}_{n_episodes}"
     shutil.rmtree(out, ignore_errors=True)
     cmd = [
         str(BIN / "lerobot-eval"),
@@ -329,9 +373,13 @@ def main() -> None:
     runs = list(args.policies)
     steps = {run: run_steps(run, args.steps, benchmark) for run in runs}
     reflow_runs = [run for run in runs if uses_reflow_pairs(run)]
-    # a reflow run with neither checkpoints nor pairs yet needs its teacher's final checkpoint
-    needs_teacher = not REFLOW_PAIRS.exists() and any(
-        results_missing(run, steps[run]) and saved_step(run) == 0 for run in reflow_runs
+    # a reflow run with neither checkpoints nor pairs yet needs its teacher's checkpoint
+    needs_teacher = any(
+        results_missing(run, steps[run])
+        and saved_step(run) == 0
+        and not reflow_pairs(teacher_step(run, args.steps)).exists()
+        and not checkpoint(REFLOW_TEACHER, teacher_step(run, args.steps)).is_dir()
+        for run in reflow_runs
     )
     if needs_teacher and REFLOW_TEACHER not in runs:
         runs.insert(runs.index(reflow_runs[0]), REFLOW_TEACHER)

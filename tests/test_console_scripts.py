@@ -188,7 +188,7 @@ def test_reflow_pairs_hold_the_teachers_solution_for_each_frame_and_train_a_stud
     from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
     from lerobot_flowpolicies.flow_unet.reflow_pairs import load_reflow_pairs
 
-    teacher = train_tiny("flow_unet", tiny_pusht.root, tmp_path / "teacher")
+    teacher = train_tiny("flow_unet", tiny_pusht.root, tmp_path / "teacher", "--seed=7")  # the students': 1000
     pairs = tmp_path / "pairs.safetensors"
     run(
         str(BIN / "lerobot-flowpolicies-reflow-pairs"),
@@ -223,5 +223,24 @@ def test_reflow_pairs_hold_the_teachers_solution_for_each_frame_and_train_a_stud
         f"--policy.reflow_pairs_path={pairs}",
         "--policy.num_inference_steps=1",
     )
+    # warm-started as Liu et al. do (LeRobot's pretrained_path): the student begins at the teacher's weights,
+    # which the few warm-up steps barely move; the cold student's are its own seed's
+    warm = train_tiny(
+        "flow_unet",
+        tiny_pusht.root,
+        tmp_path / "warm",
+        f"--policy.reflow_pairs_path={pairs}",
+        f"--policy.pretrained_path={teacher}",
+        "--policy.num_inference_steps=1",
+    )
+    with (
+        safe_open(teacher / "model.safetensors", "pt") as t,
+        safe_open(warm / "model.safetensors", "pt") as w,
+        safe_open(student / "model.safetensors", "pt") as s,
+    ):
+        names = t.keys()
+        drift = max(float((w.get_tensor(k) - t.get_tensor(k)).abs().max()) for k in names)
+        cold = max(float((s.get_tensor(k) - t.get_tensor(k)).abs().max()) for k in names)
+    assert drift < 1e-3 < cold
     pairs.unlink()  # evaluating (as on another machine, or from the Hub) never needs the table
     assert eval_one_episode(student, tmp_path / "eval")["n_episodes"] == 1

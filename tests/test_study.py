@@ -1,4 +1,5 @@
 import importlib.util
+import json
 import signal
 import sys
 import threading
@@ -11,7 +12,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from policy_helpers import tiny_config
 
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
-from lerobot_flowpolicies.study.settings import run_steps
+from lerobot_flowpolicies.study.settings import LARGE_EVAL, run_steps
 from lerobot_flowpolicies.study.train import log_counts_in_full, parse_train_log
 
 
@@ -108,12 +109,18 @@ sys.exit(code)
 """
 
 
+def load_script(name: str):
+    """scripts/<name>.py as a module."""
+    spec = importlib.util.spec_from_file_location(name, Path(__file__).parents[1] / f"scripts/{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture
 def pusht_study(tmp_path, monkeypatch):
     """scripts/pusht_study.py as a module, its work folder in tmp_path, polling every 10 ms."""
-    spec = importlib.util.spec_from_file_location("pusht_study", Path(__file__).parents[1] / "scripts/pusht_study.py")
-    study = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(study)
+    study = load_script("pusht_study")
     monkeypatch.setattr(study, "WORK", tmp_path)
     monkeypatch.setattr(study, "PAUSE", tmp_path / "PAUSE")
     monkeypatch.setattr(study, "POLL_S", 0.01)
@@ -152,3 +159,54 @@ def test_the_study_runner_fails_on_a_nonzero_exit_and_terminates_the_trainer_on_
     with pytest.raises(RuntimeError), pusht_study.trainer_process("run", sleeper) as trainer:
         raise RuntimeError
     assert trainer.wait(timeout=10) == -signal.SIGTERM
+
+
+def test_a_warm_started_reflow_run_fine_tunes_its_teachers_checkpoint_for_the_rest_of_the_budget(pusht_study):
+    assert run_steps("flow_unet_reflow_warm", 20_000, {"rows": []}) == 5_000
+    assert run_steps("flow_unet_reflow", 20_000, {"rows": []}) == 20_000
+    pusht_study.reflow_pairs(15_000).touch()  # drawn already: the command is built without drawing
+    flags = pusht_study.trainer_command("flow_unet_reflow_warm", 5_000, 20_000)
+    teacher = pusht_study.WORK / "flow_unet/checkpoints/015000/pretrained_model"
+    assert f"--policy.pretrained_path={teacher}" in flags
+    assert f"--policy.reflow_pairs_path={pusht_study.WORK / 'reflow_pairs_015000.safetensors'}" in flags
+    assert {"--steps=5000", "--save_freq=1250", "--policy.num_inference_steps=1"} <= set(flags)
+    pusht_study.reflow_pairs(20_000).touch()
+    cold = pusht_study.trainer_command("flow_unet_reflow", 20_000, 20_000)
+    assert not any(flag.startswith("--policy.pretrained_path") for flag in cold)
+    assert f"--policy.reflow_pairs_path={pusht_study.WORK / 'reflow_pairs_020000.safetensors'}" in cold
+
+
+def test_a_warm_started_run_inherits_the_teachers_recorded_cost_up_to_its_checkpoint(
+    pusht_study, tmp_path, monkeypatch
+):
+    monkeypatch.setattr(pusht_study, "RESULTS", tmp_path)
+    segments = [{"from_step": a, "to_step": a + 5000, "wall_s": 100.0 + a / 1000} for a in range(0, 20_000, 5000)]
+    (tmp_path / "train_flow_unet.json").write_text(json.dumps({"segments": segments}))
+    assert pusht_study.teacher_cost(15_000) == {"run": "flow_unet", "steps": 15_000, "wall_s": 100.0 + 105.0 + 110.0}
+
+
+def test_large_eval_settings_are_evaluated_on_500_episodes_after_every_100_episode_point(pusht_study, monkeypatch):
+    calls = []
+    monkeypatch.setattr(pusht_study, "evaluate", lambda *args, **kwargs: calls.append((*args, kwargs["final"])))
+    pusht_study.evaluate_ready("flow_unet", 20_000)
+    large = [(setting, step, n) for setting, step, n, _ in calls if n == 500]
+    assert large == [(s, 20_000, 500) for s in pusht_study.settings_of("flow_unet") if s in LARGE_EVAL]
+    assert all(n == 500 for _, _, n, _ in calls[-len(large) :])
+    assert {(step, n) for _, step, n, _ in calls} == {(5_000, 50), (10_000, 50), (20_000, 100), (20_000, 500)}
+    assert [final for _, _, n, final in calls if n == 500] == [False] * len(large)  # no GIFs from the re-evaluation
+    assert pusht_study.result_path("flow_unet_k1", 20_000, 500).name == "episodes500_step_020000.json"
+    assert pusht_study.result_path("flow_unet_k1", 20_000, 100).name == "step_020000.json"
+
+
+def test_the_500_episode_table_pairs_each_setting_with_ddpm100_by_env_seed(tmp_path):
+    report = load_script("pusht_report")
+    report.RESULTS = tmp_path  # no train_<run>.json: nothing inherited
+    reference = {"step": 20_000, "n_episodes": 4, "successes": [True, True, False, False], "avg_max_reward": 0.9}
+    one_step = {"step": 5_000, "n_episodes": 4, "successes": [True, False, True, True], "avg_max_reward": 0.8}
+    reference["training_run"], one_step["training_run"] = "diffusion", "flow_unet_reflow_warm"
+    rows = report.large_eval_table({"diffusion_ddpm100": reference, "flow_unet_reflow_warm_k1": one_step})
+    assert rows[2] == "| diffusion_ddpm100 | 100 | 20000 | 50.0 (29.8-70.2) | 0.900 | | | | | |"
+    # shared seeds 4, both succeed on 1, only the one-step policy on 2, only DDPM-100 on 1: p = 1.0
+    assert rows[3] == "| flow_unet_reflow_warm_k1 | 1 | 5000 | 75.0 (47.7-85.3) | 0.800 | 4 | 1 | 2 | 1 | 1.000 |"
+    report.plot_nfe({"diffusion_ddpm100": reference, "flow_unet_reflow_warm_k1": one_step}, tmp_path / "nfe.png")
+    assert (tmp_path / "nfe.png").stat().st_size > 0

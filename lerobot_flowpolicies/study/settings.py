@@ -3,17 +3,26 @@ and the figures. Overrides are policy-config fields; `policy_flags` turns them i
 
 from pathlib import Path
 
-# training run -> (policy type, config overrides); "{pairs}" is the reflow pairs table drawn from the
-# flow_unet run's final checkpoint (`REFLOW_TEACHER`)
+# training run -> (policy type, config overrides); "{pairs}" is the reflow pairs table drawn from a checkpoint
+# of the flow_unet run (`REFLOW_TEACHER`), "{teacher}" that checkpoint
 TRAININGS: dict[str, tuple[str, dict]] = {
     "diffusion": ("diffusion", {}),
     "regression_unet": ("regression_unet", {}),
     "flow_unet": ("flow_unet", {}),
     "flow_unet_reflow": ("flow_unet", {"reflow_pairs_path": "{pairs}", "num_inference_steps": 1}),
+    # reflow as Liu et al. run it: the student starts from its teacher's weights (lerobot-train's
+    # pretrained_path) and is fine-tuned on the teacher's pairs
+    "flow_unet_reflow_warm": (
+        "flow_unet",
+        {"reflow_pairs_path": "{pairs}", "pretrained_path": "{teacher}", "num_inference_steps": 1},
+    ),
     "meanflow_unet": ("meanflow_unet", {}),
     "meanflow_unet_equal_wall": ("meanflow_unet", {}),
 }
 REFLOW_TEACHER = "flow_unet"
+# reflow run -> the fraction of the budget at which the teacher checkpoint is taken; a run that starts from
+# the teacher's weights trains for the rest of the budget, so that teacher and student steps add up to it
+REFLOW_TEACHER_FRACTION: dict[str, float] = {"flow_unet_reflow": 1.0, "flow_unet_reflow_warm": 0.75}
 # runs trained for fewer steps than the budget, so that their training costs the wall time of the run named
 # here at the full budget: steps = budget x (that run's step time / this run's), both from one benchmark
 EQUAL_WALL: dict[str, tuple[str, str]] = {
@@ -23,18 +32,46 @@ EQUAL_WALL: dict[str, tuple[str, str]] = {
 SETTINGS: dict[str, tuple[str, dict]] = {
     "diffusion_ddpm100": ("diffusion", {"num_inference_steps": 100}),
     "diffusion_ddim10": ("diffusion", {"noise_scheduler_type": "DDIM", "num_inference_steps": 10}),
+    **{
+        f"diffusion_ddim{k}": ("diffusion", {"noise_scheduler_type": "DDIM", "num_inference_steps": k})
+        for k in (1, 2, 4)
+    },
     "regression_unet": ("regression_unet", {}),
     "flow_unet_k1": ("flow_unet", {"num_inference_steps": 1}),
     "flow_unet_k2": ("flow_unet", {"num_inference_steps": 2}),
+    "flow_unet_k4": ("flow_unet", {"num_inference_steps": 4}),
     "flow_unet_k10": ("flow_unet", {"num_inference_steps": 10}),
     # the prior noise's temperature (std) at sampling time: does a one-step policy gain from wider randomness,
     # does the ten-step one lose from narrower?
     "flow_unet_k1_temperature2": ("flow_unet", {"num_inference_steps": 1, "sampling_temperature": 2.0}),
     "flow_unet_k10_temperature0.5": ("flow_unet", {"num_inference_steps": 10, "sampling_temperature": 0.5}),
+    "flow_unet_k1_temperature0.5": ("flow_unet", {"num_inference_steps": 1, "sampling_temperature": 0.5}),
     "flow_unet_reflow_k1": ("flow_unet_reflow", {"num_inference_steps": 1}),
+    "flow_unet_reflow_warm_k1": ("flow_unet_reflow_warm", {"num_inference_steps": 1}),
+    "flow_unet_reflow_warm_k1_temperature0.5": (
+        "flow_unet_reflow_warm",
+        {"num_inference_steps": 1, "sampling_temperature": 0.5},
+    ),
+    # replanning: the one-step student executes 4 or 1 of its 16 actions (n_action_steps) before the next call
+    "flow_unet_reflow_warm_k1_actions4": ("flow_unet_reflow_warm", {"num_inference_steps": 1, "n_action_steps": 4}),
+    "flow_unet_reflow_warm_k1_actions1": ("flow_unet_reflow_warm", {"num_inference_steps": 1, "n_action_steps": 1}),
     "meanflow_unet_k1": ("meanflow_unet", {"num_inference_steps": 1}),
     "meanflow_unet_equal_wall_k1": ("meanflow_unet_equal_wall", {"num_inference_steps": 1}),
 }
+
+# settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
+# 100-episode evaluation and 400 more): diffusion's two samplers, flow at 10 steps and the one-step finalists
+LARGE_EVAL_EPISODES = 500
+LARGE_EVAL = (
+    "diffusion_ddpm100",
+    "diffusion_ddim10",
+    "flow_unet_k10",
+    "flow_unet_k10_temperature0.5",
+    "flow_unet_k1",
+    "flow_unet_k1_temperature0.5",
+    "flow_unet_reflow_warm_k1",
+    "flow_unet_reflow_warm_k1_temperature0.5",
+)
 
 
 def nfe(setting: str) -> int:
@@ -52,9 +89,22 @@ def checkpoint(work_dir: Path, run: str, step: int) -> Path:
     return work_dir / run / "checkpoints" / f"{step:06d}" / "pretrained_model"
 
 
+def teacher_step(run: str, budget: int) -> int:
+    """The step of the `REFLOW_TEACHER` checkpoint that draws the reflow run `run`'s pairs."""
+    return round(budget * REFLOW_TEACHER_FRACTION[run])
+
+
+def warm_started(run: str) -> bool:
+    """Whether `run` starts from its reflow teacher's weights."""
+    return "{teacher}" in TRAININGS[run][1].values()
+
+
 def run_steps(run: str, budget: int, benchmark: dict) -> int:
-    """The training steps of `run`: the budget, or for an `EQUAL_WALL` run the budget scaled by the
-    benchmark's (report/results/benchmark_cpu.json) train step times, to the nearest 100."""
+    """The training steps of `run`: the budget; for a warm-started run what its teacher left of it; for an
+    `EQUAL_WALL` run the budget scaled by the benchmark's (report/results/benchmark_cpu.json) train step
+    times, to the nearest 100."""
+    if warm_started(run):
+        return budget - teacher_step(run, budget)
     if run not in EQUAL_WALL:
         return budget
     reference, own = EQUAL_WALL[run]
