@@ -87,6 +87,12 @@ def main() -> None:
         training={k: train_config[k] for k in ("steps", "batch_size", "seed")},
         dataset=dataset_card_fields(LeRobotDatasetMetadata(repo_id)),
         training_command=relative(train["segments"][0]["command"]),
+        started_from=(
+            f"the `{train['warm_start']['run']}` run's checkpoint at step {train['warm_start']['steps']} (its reflow "
+            f"teacher, which also drew the pairs): {train['warm_start']['steps'] + args.step} steps in all"
+        )
+        if "warm_start" in train
+        else None,
         env=EnvConfig.get_choice_class(env["type"])(obs_type=env["obs_type"]),
         results=results,
         results_note=(

@@ -45,6 +45,7 @@ def make_model_card(
     training: dict | None = None,
     dataset: dict | None = None,
     training_command: str = "lerobot-train --config_path=train_config.json",
+    started_from: str | None = None,
     env: EnvConfig | None = None,
     results: list[dict] | None = None,
     results_note: str = "",
@@ -54,6 +55,7 @@ def make_model_card(
     Args:
         training: steps, batch_size, seed (LeRobot's `_build_card_context` fields), or None.
         dataset: episodes, frames, fps of the training dataset, or None.
+        started_from: what a fine-tuned checkpoint's training started from (its `pretrained_path`), or None.
         env: the environment it was trained for (the usage example's `--env.*` flags), or None.
         results: rows with setting, nfe, n_episodes, env_seeds (first, last), pc_success, avg_max_reward.
         results_note: a line under the results table (how and where they were measured).
@@ -89,6 +91,7 @@ def make_model_card(
         training=training,
         lerobot_version=lerobot_version,
         training_command=training_command,
+        started_from=started_from,
         results=results,
         results_note=results_note,
     )
