@@ -113,8 +113,9 @@ def plot_nfe(finals: dict[str, dict], path: Path) -> None:
             continue
         x = [k * 1.06 ** (i - 1.5) for k, _ in points]
         rates = [success_interval(r["successes"]) for _, r in points]
-        yerr = [[rate - lo for rate, lo, _ in rates], [hi - rate for rate, _, hi in rates]]
-        axes[0].errorbar(x, [rate for rate, _, _ in rates], yerr=yerr, marker=marker, capsize=3, label=label)
+        (line,) = axes[0].plot(x, [rate for rate, _, _ in rates], marker=marker, label=label)
+        # the interval, drawn as is: at 0 of n successes the rate k / n lies below it
+        axes[0].vlines(x, [lo for _, lo, _ in rates], [hi for _, _, hi in rates], color=line.get_color())
         axes[1].plot(x, [r["avg_max_reward"] for _, r in points], marker=marker, label=label)
     episodes = sorted({r["n_episodes"] for r in finals.values()})
     title = f"Push-T keypoints, final checkpoints, {'/'.join(map(str, episodes))} episodes"
