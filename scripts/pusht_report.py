@@ -156,13 +156,13 @@ def main() -> None:
         runs = [json.loads(p.read_text()) for p in sorted((RESULTS / setting).glob("step_*.json"))]
         train_path = RESULTS / f"train_{runs[0]['training_run']}.json"
         train = json.loads(train_path.read_text()) if train_path.exists() else None
-        inherited_s = inherited(runs[0]["training_run"])["wall_s"]
+        warm = inherited(runs[0]["training_run"])
         bench_row = latency.get(setting)
         chunk_ms = f"{bench_row['chunk_latency_ms_median']:.1f} ms" if bench_row else ""
         for r in runs:
             rate, lo, hi = success_interval(r["successes"])
             final = train is not None and r["step"] == max(s["to_step"] for s in train["segments"])
-            wall = f"{(train['wall_s'] + inherited_s) / 60:.0f} min" if final else ""
+            wall = f"{(train['wall_s'] + warm['wall_s']) / 60:.0f} min" if final else ""
             speed = f"{train['logged_steps_per_s']:.2f}" if final else ""
             lines.append(
                 f"| {setting} | {r['step']} | {r['n_episodes']} | {rate:.0f} ({lo:.0f}-{hi:.0f}) "
@@ -170,7 +170,7 @@ def main() -> None:
             )
         finals[setting] = runs[-1]
         if setting in LEARNING_CURVES:
-            steps = [r["step"] + inherited(r["training_run"])["steps"] for r in runs]
+            steps = [r["step"] + warm["steps"] for r in runs]
             axes[0].plot(steps, [r["avg_max_reward"] for r in runs], marker="o", label=setting)
             axes[1].plot(steps, [100 * sum(r["successes"]) / len(r["successes"]) for r in runs], marker="o")
     axes[0].set(xlabel="training step (with a warm start's teacher steps)", ylabel="average max reward")
