@@ -1,6 +1,7 @@
-"""lerobot-flowpolicies: `regression_unet`, `flow_unet` and `meanflow_unet` policy types for LeRobot.
+"""lerobot-flowpolicies: `regression_unet`, `flow_unet`, `meanflow_unet` and `shortcut_unet` policy types for
+LeRobot.
 
-Importing the package registers the three configuration classes with LeRobot's `PreTrainedConfig`
+Importing the package registers the four configuration classes with LeRobot's `PreTrainedConfig`
 registry; LeRobot then finds each policy class in the sibling `modeling_*` module and its processors in
 `processor_*` by naming convention.
 """
@@ -8,5 +9,6 @@ registry; LeRobot then finds each policy class in the sibling `modeling_*` modul
 from lerobot_flowpolicies.flow_unet import FlowUnetConfig
 from lerobot_flowpolicies.meanflow_unet import MeanflowUnetConfig
 from lerobot_flowpolicies.regression_unet import RegressionUnetConfig
+from lerobot_flowpolicies.shortcut_unet import ShortcutUnetConfig
 
-__all__ = ["FlowUnetConfig", "MeanflowUnetConfig", "RegressionUnetConfig"]
+__all__ = ["FlowUnetConfig", "MeanflowUnetConfig", "RegressionUnetConfig", "ShortcutUnetConfig"]

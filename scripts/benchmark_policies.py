@@ -26,7 +26,7 @@ from torch.utils.data import default_collate
 import lerobot_flowpolicies  # noqa: F401
 from lerobot_flowpolicies.flow_unet.reflow_pairs import save_reflow_pairs
 from lerobot_flowpolicies.study.machine import describe_machine
-from lerobot_flowpolicies.study.settings import SETTINGS, TRAININGS
+from lerobot_flowpolicies.study.settings import BASE_RUN, SETTINGS, TRAININGS
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = json.loads((REPO / "configs/pusht_keypoints_cpu.json").read_text())
@@ -68,6 +68,8 @@ def main() -> None:
 
     rows = []
     for setting, (run, eval_overrides) in SETTINGS.items():
+        if run in BASE_RUN:  # a training seed's repeat: the same network and sampler as its run's
+            continue
         policy_type, train_overrides = TRAININGS[run]
         overrides = {k: (str(pairs) if v == "{pairs}" else v) for k, v in (train_overrides | eval_overrides).items()}
         cfg = policy_config(policy_type, overrides)

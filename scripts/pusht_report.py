@@ -39,6 +39,7 @@ LEARNING_CURVES = (
     "flow_unet_reflow_warm_k1",
     "meanflow_unet_k1",
     "meanflow_unet_equal_wall_k1",
+    "shortcut_unet_k1",
 )
 # success and average max reward against NFE: each family's settings, by NFE
 NFE_CURVES = {
@@ -52,6 +53,7 @@ NFE_CURVES = {
     ],
     "flow_unet_reflow_warm (1 step)": ["flow_unet_reflow_warm_k1"],
     "meanflow_unet (1 step)": ["meanflow_unet_k1"],
+    "shortcut_unet (K steps)": ["shortcut_unet_k1", "shortcut_unet_k2", "shortcut_unet_k4"],
 }
 
 
@@ -107,11 +109,11 @@ def plot_nfe(finals: dict[str, dict], path: Path) -> None:
     """Success (with its 68% interval) and average max reward of the final checkpoints against NFE; each
     family's points are shifted by a few percent in NFE so that the one-step points stay apart."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for i, ((label, curve), marker) in enumerate(zip(NFE_CURVES.items(), "osD^", strict=True)):
+    for i, ((label, curve), marker) in enumerate(zip(NFE_CURVES.items(), "osD^v", strict=True)):
         points = [(nfe(s), finals[s]) for s in curve if s in finals]
         if not points:
             continue
-        x = [k * 1.06 ** (i - 1.5) for k, _ in points]
+        x = [k * 1.06 ** (i - 2) for k, _ in points]
         rates = [success_interval(r["successes"]) for _, r in points]
         (line,) = axes[0].plot(x, [rate for rate, _, _ in rates], marker=marker, label=label)
         # the interval, drawn as is: at 0 of n successes the rate k / n lies below it

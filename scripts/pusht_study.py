@@ -16,9 +16,11 @@ more at their final checkpoint on 500 episodes (episodes500_step_<N>.json). What
 The runner writes files and commits nothing; commit its results afterwards, e.g.
 `git add report/results report/gifs && git commit -m "Push-T study: ..."`.
 
-Reflow draws its fixed pairs (`lerobot-flowpolicies-reflow-pairs`, timed as part of its training) from a
-checkpoint of the flow_unet run (`settings.REFLOW_TEACHER_FRACTION`), which is not in git: where neither
-exists, flow_unet is retrained first (its recorded cost and results are kept). A warm-started reflow run
+Every run trains with seed 1000; those of `settings.SEEDED` are repeated with the seeds of
+`settings.EXTRA_SEEDS` (runs and settings named `<run>_seed<seed>...`). Reflow draws its fixed pairs
+(`lerobot-flowpolicies-reflow-pairs`, timed as part of its training) from a checkpoint of the flow_unet run of
+its seed (`settings.REFLOW_TEACHER_FRACTION`), which is not in git: where neither exists, that run is trained
+first (a recorded cost and results are kept). A warm-started reflow run
 also starts from that checkpoint's weights and trains for the rest of the budget; the teacher's training up to
 that checkpoint is recorded with it. An equal-wall-time run (`settings.EQUAL_WALL`) trains for the steps that
 report/results/benchmark_cpu.json's step times give it.
@@ -42,12 +44,13 @@ from lerobot_flowpolicies.study.media import video_to_gif
 from lerobot_flowpolicies.study.settings import (
     LARGE_EVAL,
     LARGE_EVAL_EPISODES,
-    REFLOW_TEACHER,
     SETTINGS,
     TRAININGS,
     policy_flags,
+    reflow_teacher,
     run_steps,
     teacher_step,
+    training_seed,
 )
 from lerobot_flowpolicies.study.train import parse_train_log
 
@@ -74,9 +77,9 @@ def checkpoint(run: str, step: int) -> Path:
     return settings.checkpoint(WORK, run, step)
 
 
-def reflow_pairs(step: int) -> Path:
-    """The reflow pairs table drawn from the teacher's checkpoint at `step`."""
-    return WORK / f"reflow_pairs_{step:06d}.safetensors"
+def reflow_pairs(teacher: str, step: int) -> Path:
+    """The reflow pairs table drawn from the checkpoint of the run `teacher` at `step`."""
+    return WORK / f"reflow_pairs_{teacher}_{step:06d}.safetensors"
 
 
 def result_path(setting: str, step: int, n_episodes: int) -> Path:
@@ -123,17 +126,19 @@ def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: lis
 
 
 def draw_reflow_pairs(run: str, step: int) -> None:
-    """Draw the reflow pairs table from the teacher's checkpoint at `step`, and record its wall time as part
-    of `run`'s training cost (report/results/pusht/train_<run>.json)."""
+    """Draw the reflow pairs table from `run`'s teacher's checkpoint at `step`, and record its wall time as
+    part of `run`'s training cost (report/results/pusht/train_<run>.json)."""
+    teacher = reflow_teacher(run)
+    pairs_path = reflow_pairs(teacher, step)
     cmd = [
         str(BIN / "lerobot-flowpolicies-reflow-pairs"),
-        f"--teacher={checkpoint(REFLOW_TEACHER, step)}",
+        f"--teacher={checkpoint(teacher, step)}",
         f"--repo-id={DATASET}",
-        f"--output={reflow_pairs(step)}",
+        f"--output={pairs_path}",
     ]
     print(f"[study] drawing reflow pairs: {' '.join(cmd)}", flush=True)
     start = time.perf_counter()
-    with open(WORK / f"reflow_pairs_{step:06d}.log", "w") as log:
+    with open(pairs_path.with_suffix(".log"), "w") as log:
         subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
     wall = time.perf_counter() - start
     pairs = {
@@ -145,15 +150,16 @@ def draw_reflow_pairs(run: str, step: int) -> None:
     }
     info = {"run": run, "segments": [], "wall_s": wall, "reflow_pairs": pairs}
     if settings.warm_started(run):
-        info["warm_start"] = teacher_cost(step)
+        info["warm_start"] = teacher_cost(teacher, step)
     write_result(RESULTS / f"train_{run}.json", info)
 
 
-def teacher_cost(step: int) -> dict:
-    """The teacher's recorded training up to `step`: the part of the budget a warm-started student inherits."""
-    teacher = json.loads((RESULTS / f"train_{REFLOW_TEACHER}.json").read_text())
-    segments = [s for s in teacher["segments"] if s["to_step"] <= step]
-    return {"run": REFLOW_TEACHER, "steps": step, "wall_s": sum(s["wall_s"] for s in segments)}
+def teacher_cost(teacher: str, step: int) -> dict:
+    """The run `teacher`'s recorded training up to `step`: the part of the budget a warm-started student
+    inherits."""
+    info = json.loads((RESULTS / f"train_{teacher}.json").read_text())
+    segments = [s for s in info["segments"] if s["to_step"] <= step]
+    return {"run": teacher, "steps": step, "wall_s": sum(s["wall_s"] for s in segments)}
 
 
 def uses_reflow_pairs(run: str) -> bool:
@@ -229,8 +235,8 @@ def trainer_command(run: str, steps: int, budget: int) -> list[str]:
     (WORK / f"{run}.log").unlink(missing_ok=True)  # the log of the run this one replaces
     fill = {}
     if uses_reflow_pairs(run):
-        step = teacher_step(run, budget)
-        fill = {"pairs": reflow_pairs(step), "teacher": checkpoint(REFLOW_TEACHER, step)}
+        teacher, step = reflow_teacher(run), teacher_step(run, budget)
+        fill = {"pairs": reflow_pairs(teacher, step), "teacher": checkpoint(teacher, step)}
         if not fill["pairs"].exists():
             draw_reflow_pairs(run, step)
     policy_type, overrides = TRAININGS[run]
@@ -243,7 +249,7 @@ def trainer_command(run: str, steps: int, budget: int) -> list[str]:
         *policy_flags({k: str(v).format(**fill) for k, v in overrides.items()}),
         f"--steps={steps}",
         f"--save_freq={steps // 4}",
-        "--seed=1000",
+        f"--seed={training_seed(run)}",
         f"--output_dir={out}",
     ]
 
@@ -372,20 +378,22 @@ def main() -> None:
     benchmark = json.loads(benchmark_path.read_text()) if benchmark_path.exists() else {"rows": []}
     runs = list(args.policies)
     steps = {run: run_steps(run, args.steps, benchmark) for run in runs}
-    reflow_runs = [run for run in runs if uses_reflow_pairs(run)]
-    # a reflow run with neither checkpoints nor pairs yet needs its teacher's checkpoint
-    needs_teacher = any(
-        results_missing(run, steps[run])
-        and saved_step(run) == 0
-        and not reflow_pairs(teacher_step(run, args.steps)).exists()
-        and not checkpoint(REFLOW_TEACHER, teacher_step(run, args.steps)).is_dir()
-        for run in reflow_runs
-    )
-    if needs_teacher and REFLOW_TEACHER not in runs:
-        runs.insert(runs.index(reflow_runs[0]), REFLOW_TEACHER)
-        steps[REFLOW_TEACHER] = run_steps(REFLOW_TEACHER, args.steps, benchmark)
+    # a reflow run with neither checkpoints nor pairs yet needs its teacher's checkpoint: train the teacher first
+    teachers = set()
+    for run in [run for run in runs if uses_reflow_pairs(run)]:
+        teacher, step = reflow_teacher(run), teacher_step(run, args.steps)
+        if (
+            results_missing(run, steps[run])
+            and saved_step(run) == 0
+            and not reflow_pairs(teacher, step).exists()
+            and not checkpoint(teacher, step).is_dir()
+        ):
+            teachers.add(teacher)
+            if teacher not in runs:
+                runs.insert(runs.index(run), teacher)
+                steps[teacher] = run_steps(teacher, args.steps, benchmark)
     for run in runs:
-        if results_missing(run, steps[run]) or (run == REFLOW_TEACHER and needs_teacher):
+        if results_missing(run, steps[run]) or run in teachers:
             train_and_evaluate(run, steps[run], args.steps)
 
 

@@ -29,7 +29,7 @@ def test_lerobot_discovers_the_plugin_by_itself():
         "print(sorted(t for t in C.get_known_choices() if t.endswith('_unet')))"
     )
     out = run(sys.executable, "-c", code).stdout
-    assert "['flow_unet', 'meanflow_unet', 'regression_unet']" in out
+    assert "['flow_unet', 'meanflow_unet', 'regression_unet', 'shortcut_unet']" in out
 
 
 def train_tiny(policy_type: str, root: Path, out: Path, *extra: str, images: bool = False, steps: int = 4) -> Path:
@@ -62,6 +62,7 @@ def eval_one_episode(checkpoint: Path, out: Path, *extra: str, obs_type: str = "
         ("regression_unet", ()),
         ("flow_unet", ("--policy.num_inference_steps=1",)),
         ("meanflow_unet", ()),
+        ("shortcut_unet", ("--policy.num_inference_steps=2",)),
         ("diffusion", ("--policy.num_inference_steps=2",)),
     ],
 )

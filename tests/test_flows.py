@@ -13,7 +13,9 @@ from lerobot_flowpolicies.flows import (
     meanflow_target,
     ot_pairing,
     sample_meanflow_times,
+    sample_shortcut_steps,
     sample_time,
+    shortcut_target,
 )
 
 
@@ -162,3 +164,34 @@ def test_meanflow_loss_is_squared_error_and_masks():
     assert float(meanflow_loss(u, target, mask=mask)) == pytest.approx((1 + 4) / 2)
     # adaptive weighting: each sample's loss becomes e / (e + eps)^1 ~ 1
     assert float(meanflow_loss(u, target, adaptive_weight_power=1.0)) == pytest.approx(1.0, abs=1e-3)
+
+
+def exp_flow_average_velocity(z, t, t_end):
+    """dz/dt = z: the exact average velocity z (e^h - 1) / h over h = t_end - t, and z itself at h = 0."""
+    h = (t_end - t)[:, None]
+    return torch.where(h > 0, z * torch.expm1(h) / h.clamp_min(1e-12), z)
+
+
+def test_the_shortcut_target_of_a_true_average_velocity_is_itself():
+    z = torch.randn(6, 3, dtype=torch.float64)
+    t = torch.tensor([0.0, 0.5, 0.25, 0.0, 0.75, 0.5], dtype=torch.float64)
+    d = torch.tensor([1.0, 0.5, 0.25, 0.5, 0.25, 0.125], dtype=torch.float64)
+    target = shortcut_target(exp_flow_average_velocity, z, t, d, max_steps=128)
+    torch.testing.assert_close(target, exp_flow_average_velocity(z, t, t + d))
+
+
+def test_the_finest_shortcut_target_is_two_empty_steps():
+    """Half steps of 1 / max_steps are told as empty: the target is the mean of two Euler velocities."""
+    z, h = torch.randn(4, 3, dtype=torch.float64), 1 / 8
+    t = torch.full((4,), 0.5, dtype=torch.float64)
+    target = shortcut_target(exp_flow_average_velocity, z, t, torch.full((4,), 2 * h, dtype=torch.float64), 8)
+    torch.testing.assert_close(target, (z + z * (1 + h)) / 2)
+
+
+def test_shortcut_steps_cover_every_level_on_its_grid():
+    t, d = sample_shortcut_steps(7 * 300, max_steps=128, generator=torch.Generator().manual_seed(0))
+    assert sorted(set(d.tolist())) == [2.0**-k for k in range(6, -1, -1)]
+    assert torch.equal(t, torch.floor(t / d) * d) and bool((t + d <= 1).all())
+    assert set(t[d == 0.5].tolist()) == {0.0, 0.5}
+    with pytest.raises(ValueError, match="power of two"):
+        sample_shortcut_steps(4, max_steps=100)

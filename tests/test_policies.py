@@ -23,7 +23,7 @@ from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
 from lerobot_flowpolicies.flow_unet.reflow_pairs import save_reflow_pairs
 from lerobot_flowpolicies.flows import euler
 
-POLICY_TYPES = ("regression_unet", "flow_unet", "meanflow_unet")
+POLICY_TYPES = ("regression_unet", "flow_unet", "meanflow_unet", "shortcut_unet")
 
 
 def branch_distances(chunks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -34,9 +34,12 @@ def branch_distances(chunks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.minimum(d_plus, d_minus), torch.where(d_plus < d_minus, 1.0, -1.0)
 
 
-@pytest.mark.parametrize("policy_type,steps", [("flow_unet", 400), ("meanflow_unet", 600)])
-def test_generative_policies_sample_both_branches_of_a_fork(policy_type, steps):
-    policy = tiny_policy(policy_type)
+@pytest.mark.parametrize(
+    "policy_type,steps,overrides",
+    [("flow_unet", 400, {}), ("meanflow_unet", 600, {}), ("shortcut_unet", 600, {"num_inference_steps": 4})],
+)
+def test_generative_policies_sample_both_branches_of_a_fork(policy_type, steps, overrides):
+    policy = tiny_policy(policy_type, **overrides)
     train(policy, steps)
     chunks = sample_chunks(policy, 256)
     dist, side = branch_distances(chunks)
@@ -102,7 +105,7 @@ def test_num_inference_steps_is_the_nfe_and_k1_is_one_euler_step():
         torch.testing.assert_close(one_step, euler(lambda x, t: policy.diffusion.velocity(x, t, global_cond), noise, 1))
 
 
-@pytest.mark.parametrize("policy_type", ["flow_unet", "meanflow_unet"])
+@pytest.mark.parametrize("policy_type", ["flow_unet", "meanflow_unet", "shortcut_unet"])
 def test_the_sampling_temperature_scales_the_prior_noise(policy_type):
     policy = tiny_policy(policy_type, num_inference_steps=1)
     batch = fork_batch(4)
@@ -137,6 +140,21 @@ def test_meanflow_identity_holds_for_an_analytic_flow():
     torch.testing.assert_close(u_target, u)
 
 
+def test_a_shortcut_policy_samples_its_trained_step_sizes_with_one_call_each():
+    policy = tiny_policy("shortcut_unet", num_inference_steps=4)
+    batch = fork_batch(3)
+    noise = torch.randn(3, HORIZON, 2)
+    with torch.no_grad():
+        cond = policy.diffusion._prepare_global_conditioning(batch)
+        x = noise
+        for i in range(4):
+            t = torch.full((3,), i / 4)
+            x = x + policy.diffusion.average_velocity(x, t, t + 0.25, cond) / 4
+        torch.testing.assert_close(policy.diffusion.conditional_sample(3, global_cond=cond, noise=noise), x)
+    policy.diffusion.generate_actions(batch, noise=noise)
+    assert policy.nfe_per_chunk == 4
+
+
 def test_meanflow_jvp_through_the_unet_matches_finite_differences():
     policy = tiny_policy("meanflow_unet").double()
     model = policy.diffusion
@@ -167,6 +185,10 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("flow_unet", {"time_distribution": "beta"}, "Unknown time_distribution"),
         ("regression_unet", {"horizon": 10}, "horizon should be an integer multiple"),
         ("meanflow_unet", {"equal_time_fraction": 1.5}, "equal_time_fraction"),
+        ("shortcut_unet", {"num_inference_steps": 10}, "a power of two <= max_steps"),
+        ("shortcut_unet", {"num_inference_steps": 256}, "a power of two <= max_steps"),
+        ("shortcut_unet", {"max_steps": 96}, "max_steps must be a power of two"),
+        ("shortcut_unet", {"bootstrap_fraction": 0.0}, "bootstrap_fraction"),
         ("flow_unet", {"n_action_steps": 12}, "n_action_steps"),
         ("flow_unet", {"reflow_teacher_steps": 0}, "reflow_teacher_steps must be >= 1"),
         ("flow_unet", {"reflow_pairs_path": "p", "reflow_teacher_path": "t"}, "Set one of"),

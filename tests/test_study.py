@@ -12,7 +12,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from policy_helpers import tiny_config
 
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
-from lerobot_flowpolicies.study.settings import LARGE_EVAL, run_steps
+from lerobot_flowpolicies.study.settings import LARGE_EVAL, SETTINGS, run_steps
 from lerobot_flowpolicies.study.train import log_counts_in_full, parse_train_log
 
 
@@ -164,16 +164,27 @@ def test_the_study_runner_fails_on_a_nonzero_exit_and_terminates_the_trainer_on_
 def test_a_warm_started_reflow_run_fine_tunes_its_teachers_checkpoint_for_the_rest_of_the_budget(pusht_study):
     assert run_steps("flow_unet_reflow_warm", 20_000, {"rows": []}) == 5_000
     assert run_steps("flow_unet_reflow", 20_000, {"rows": []}) == 20_000
-    pusht_study.reflow_pairs(15_000).touch()  # drawn already: the command is built without drawing
+    pusht_study.reflow_pairs("flow_unet", 15_000).touch()  # drawn already: the command is built without drawing
     flags = pusht_study.trainer_command("flow_unet_reflow_warm", 5_000, 20_000)
     teacher = pusht_study.WORK / "flow_unet/checkpoints/015000/pretrained_model"
     assert f"--policy.pretrained_path={teacher}" in flags
-    assert f"--policy.reflow_pairs_path={pusht_study.WORK / 'reflow_pairs_015000.safetensors'}" in flags
-    assert {"--steps=5000", "--save_freq=1250", "--policy.num_inference_steps=1"} <= set(flags)
-    pusht_study.reflow_pairs(20_000).touch()
+    assert f"--policy.reflow_pairs_path={pusht_study.WORK / 'reflow_pairs_flow_unet_015000.safetensors'}" in flags
+    assert {"--steps=5000", "--save_freq=1250", "--policy.num_inference_steps=1", "--seed=1000"} <= set(flags)
+    pusht_study.reflow_pairs("flow_unet", 20_000).touch()
     cold = pusht_study.trainer_command("flow_unet_reflow", 20_000, 20_000)
     assert not any(flag.startswith("--policy.pretrained_path") for flag in cold)
-    assert f"--policy.reflow_pairs_path={pusht_study.WORK / 'reflow_pairs_020000.safetensors'}" in cold
+    assert f"--policy.reflow_pairs_path={pusht_study.WORK / 'reflow_pairs_flow_unet_020000.safetensors'}" in cold
+
+
+def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_seed(pusht_study):
+    assert SETTINGS["diffusion_seed1001_ddpm100"] == ("diffusion_seed1001", SETTINGS["diffusion_ddpm100"][1])
+    assert "--seed=1001" in pusht_study.trainer_command("diffusion_seed1001", 20_000, 20_000)
+    assert "--policy.type=diffusion" in pusht_study.trainer_command("diffusion_seed1001", 20_000, 20_000)
+    pusht_study.reflow_pairs("flow_unet_seed1002", 15_000).touch()
+    flags = pusht_study.trainer_command("flow_unet_reflow_warm_seed1002", 5_000, 20_000)
+    teacher = pusht_study.WORK / "flow_unet_seed1002/checkpoints/015000/pretrained_model"
+    assert {"--seed=1002", f"--policy.pretrained_path={teacher}"} <= set(flags)
+    assert run_steps("flow_unet_reflow_warm_seed1002", 20_000, {"rows": []}) == 5_000
 
 
 def test_a_warm_started_run_inherits_the_teachers_recorded_cost_up_to_its_checkpoint(
@@ -182,7 +193,8 @@ def test_a_warm_started_run_inherits_the_teachers_recorded_cost_up_to_its_checkp
     monkeypatch.setattr(pusht_study, "RESULTS", tmp_path)
     segments = [{"from_step": a, "to_step": a + 5000, "wall_s": 100.0 + a / 1000} for a in range(0, 20_000, 5000)]
     (tmp_path / "train_flow_unet.json").write_text(json.dumps({"segments": segments}))
-    assert pusht_study.teacher_cost(15_000) == {"run": "flow_unet", "steps": 15_000, "wall_s": 100.0 + 105.0 + 110.0}
+    cost = pusht_study.teacher_cost("flow_unet", 15_000)
+    assert cost == {"run": "flow_unet", "steps": 15_000, "wall_s": 100.0 + 105.0 + 110.0}
 
 
 def test_large_eval_settings_are_evaluated_on_500_episodes_after_every_100_episode_point(pusht_study, monkeypatch):

@@ -8,6 +8,7 @@ from lerobot_flowpolicies.flows.couplings import COUPLINGS, couple, ot_pairing
 from lerobot_flowpolicies.flows.meanflow import meanflow_loss, meanflow_target
 from lerobot_flowpolicies.flows.paths import broadcast_time, linear_path
 from lerobot_flowpolicies.flows.samplers import euler, meanflow_sample
+from lerobot_flowpolicies.flows.shortcut import sample_shortcut_steps, shortcut_target
 from lerobot_flowpolicies.flows.time_sampling import TIME_DISTRIBUTIONS, sample_meanflow_times, sample_time
 
 __all__ = [
@@ -22,5 +23,7 @@ __all__ = [
     "meanflow_target",
     "ot_pairing",
     "sample_meanflow_times",
+    "sample_shortcut_steps",
     "sample_time",
+    "shortcut_target",
 ]

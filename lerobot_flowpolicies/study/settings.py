@@ -18,6 +18,9 @@ TRAININGS: dict[str, tuple[str, dict]] = {
     ),
     "meanflow_unet": ("meanflow_unet", {}),
     "meanflow_unet_equal_wall": ("meanflow_unet", {}),
+    # the MeanFlow paper's times: logit-normal(-0.4, 1) with data at 0, i.e. mean +0.4 here (the config's)
+    "meanflow_unet_logit_normal": ("meanflow_unet", {"time_distribution": "logit_normal"}),
+    "shortcut_unet": ("shortcut_unet", {}),
 }
 REFLOW_TEACHER = "flow_unet"
 # reflow run -> the fraction of the budget at which the teacher checkpoint is taken; a run that starts from
@@ -57,6 +60,8 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "flow_unet_reflow_warm_k1_actions1": ("flow_unet_reflow_warm", {"num_inference_steps": 1, "n_action_steps": 1}),
     "meanflow_unet_k1": ("meanflow_unet", {"num_inference_steps": 1}),
     "meanflow_unet_equal_wall_k1": ("meanflow_unet_equal_wall", {"num_inference_steps": 1}),
+    "meanflow_unet_logit_normal_k1": ("meanflow_unet_logit_normal", {"num_inference_steps": 1}),
+    **{f"shortcut_unet_k{k}": ("shortcut_unet", {"num_inference_steps": k}) for k in (1, 2, 4)},
 }
 
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
@@ -71,7 +76,54 @@ LARGE_EVAL = (
     "flow_unet_k1_temperature0.5",
     "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_warm_k1_temperature0.5",
+    "shortcut_unet_k1",
 )
+
+
+# every run trains with TRAINING_SEED; the runs and settings of SEEDED repeat with each of EXTRA_SEEDS
+# (`seeded`): DDPM-100 and the one-step finalist, the warm-started student with a teacher of the same seed
+TRAINING_SEED = 1000
+EXTRA_SEEDS = (1001, 1002)
+SEEDED = {
+    "diffusion": ("diffusion_ddpm100",),
+    REFLOW_TEACHER: ("flow_unet_k10",),
+    "flow_unet_reflow_warm": ("flow_unet_reflow_warm_k1_temperature0.5",),
+}
+
+
+def seeded(run: str, seed: int) -> str:
+    """The training run `run` repeated with `seed`: "diffusion", 1001 -> "diffusion_seed1001"."""
+    return f"{run}_seed{seed}"
+
+
+def seeded_setting(setting: str, seed: int) -> str:
+    """The setting `setting` of the run trained with `seed`: "diffusion_ddpm100" -> "diffusion_seed1001_ddpm100"."""
+    run = SETTINGS[setting][0]
+    return seeded(run, seed) + setting.removeprefix(run)
+
+
+SEEDS: dict[str, int] = {seeded(run, seed): seed for run in SEEDED for seed in EXTRA_SEEDS}
+"""Each extra-seed training run -> its seed."""
+BASE_RUN: dict[str, str] = {seeded(run, seed): run for run in SEEDED for seed in EXTRA_SEEDS}
+"""Each extra-seed training run -> the run it repeats."""
+TRAININGS.update({run: TRAININGS[base] for run, base in BASE_RUN.items()})
+SETTINGS.update(
+    {
+        seeded_setting(setting, seed): (seeded(run, seed), SETTINGS[setting][1])
+        for run, names in SEEDED.items()
+        for setting in names
+        for seed in EXTRA_SEEDS
+    }
+)
+
+
+def training_seed(run: str) -> int:
+    return SEEDS.get(run, TRAINING_SEED)
+
+
+def reflow_teacher(run: str) -> str:
+    """The training run whose checkpoint draws the reflow run `run`'s pairs: `REFLOW_TEACHER`, of `run`'s seed."""
+    return seeded(REFLOW_TEACHER, SEEDS[run]) if run in SEEDS else REFLOW_TEACHER
 
 
 def nfe(setting: str) -> int:
@@ -90,8 +142,8 @@ def checkpoint(work_dir: Path, run: str, step: int) -> Path:
 
 
 def teacher_step(run: str, budget: int) -> int:
-    """The step of the `REFLOW_TEACHER` checkpoint that draws the reflow run `run`'s pairs."""
-    return round(budget * REFLOW_TEACHER_FRACTION[run])
+    """The step of the `reflow_teacher(run)` checkpoint that draws the reflow run `run`'s pairs."""
+    return round(budget * REFLOW_TEACHER_FRACTION[BASE_RUN.get(run, run)])
 
 
 def warm_started(run: str) -> bool:
