@@ -2,8 +2,8 @@
 
     python scripts/pusht_report.py
 
-Writes report/results/pusht_table.md, pusht_paired.md and pusht_500.md (and the same tables into
-report/report.md, between its pusht_table, pusht_paired and pusht_500 markers), report/figures/
+Writes report/results/pusht_table.md, pusht_paired.md, pusht_500.md and pusht_seeds.md (and the same tables
+into report/report.md, between its markers of the same names), report/figures/
 pusht_learning_curves.png and pusht_nfe.png from whatever results exist. Success rate with the 68% interval
 of its Beta(k + 1, n - k + 1) posterior; average max reward is the Diffusion Policy paper's Push-T score
 (max over the episode of min(1, coverage / 0.95)); NFE from the setting, latency from
@@ -11,10 +11,11 @@ report/results/benchmark_cpu.json. The paired table compares each setting's fina
 episode by episode on the env seeds both ran: the episodes only one of the two succeeds on, and the two-sided
 exact sign test on them. The 500-episode table does the same for the settings re-evaluated on 500 episodes.
 A run warm-started from its reflow teacher counts the teacher's training up to that checkpoint in its train
-wall time.
+wall time. The seed table gives each repeated setting (`settings.SEEDED`) for each training seed.
 """
 
 import json
+import statistics
 from pathlib import Path
 
 import matplotlib
@@ -23,7 +24,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from scipy.stats import beta, binomtest
 
-from lerobot_flowpolicies.study.settings import LARGE_EVAL_EPISODES, SETTINGS, nfe
+from lerobot_flowpolicies.study.settings import (
+    EXTRA_SEEDS,
+    LARGE_EVAL_EPISODES,
+    SEEDED,
+    SETTINGS,
+    TRAINING_SEED,
+    nfe,
+    seeded_setting,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "report/results/pusht"
@@ -102,6 +111,29 @@ def large_eval_table(results: dict[str, dict]) -> list[str]:
             f"| {rate:.1f} ({lo:.1f}-{hi:.1f}) "
             f"| {r['avg_max_reward']:.3f} | {paired} |"
         )
+    return rows
+
+
+def seed_table(finals: dict[str, dict]) -> list[str]:
+    """Each repeated setting's final 100-episode success and average max reward for each training seed, and
+    the mean and standard deviation of the success rate over the seeds that ran."""
+    seeds = (TRAINING_SEED, *EXTRA_SEEDS)
+    rows = [
+        "| setting | "
+        + " | ".join(f"seed {seed}: success %, avg max reward" for seed in seeds)
+        + " | seeds | success % over seeds (mean ± sd) |",
+        "|---|" + "---:|" * (len(seeds) + 2),
+    ]
+    for setting in [s for names in SEEDED.values() for s in names]:
+        names = [setting if seed == TRAINING_SEED else seeded_setting(setting, seed) for seed in seeds]
+        results = [finals.get(name) for name in names]
+        rates = [100 * sum(r["successes"]) / r["n_episodes"] for r in results if r is not None]
+        cells = [
+            f"{100 * sum(r['successes']) / r['n_episodes']:.0f}, {r['avg_max_reward']:.3f}" if r else ""
+            for r in results
+        ]
+        spread = f"{statistics.mean(rates):.1f} ± {statistics.stdev(rates):.1f}" if len(rates) > 1 else ""
+        rows.append(f"| {setting} | {' | '.join(cells)} | {len(rates)} | {spread} |")
     return rows
 
 
@@ -189,7 +221,9 @@ def main() -> None:
         for s in settings
         for p in sorted((RESULTS / s).glob(f"episodes{LARGE_EVAL_EPISODES}_step_*.json"))[-1:]
     }
-    for name, rows in (("pusht_table", lines), ("pusht_paired", paired), ("pusht_500", large_eval_table(large))):
+    tables = {"pusht_table": lines, "pusht_paired": paired, "pusht_500": large_eval_table(large)}
+    tables["pusht_seeds"] = seed_table(finals)
+    for name, rows in tables.items():
         table = "\n".join(rows) + "\n"
         (REPO / f"report/results/{name}.md").write_text(table)
         write_block(REPO / "report/report.md", name, table)

@@ -389,7 +389,8 @@ def main() -> None:
             and not checkpoint(teacher, step).is_dir()
         ):
             teachers.add(teacher)
-            if teacher not in runs:
+            if teacher not in runs or runs.index(teacher) > runs.index(run):
+                runs = [r for r in runs if r != teacher]
                 runs.insert(runs.index(run), teacher)
                 steps[teacher] = run_steps(teacher, args.steps, benchmark)
     for run in runs:

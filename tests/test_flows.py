@@ -193,5 +193,7 @@ def test_shortcut_steps_cover_every_level_on_its_grid():
     assert sorted(set(d.tolist())) == [2.0**-k for k in range(6, -1, -1)]
     assert torch.equal(t, torch.floor(t / d) * d) and bool((t + d <= 1).all())
     assert set(t[d == 0.5].tolist()) == {0.0, 0.5}
+    small = torch.cat([sample_shortcut_steps(2, max_steps=128)[1] for _ in range(60)])
+    assert len(set(small.tolist())) == 7  # batches smaller than the levels still train every level in turn
     with pytest.raises(ValueError, match="power of two"):
         sample_shortcut_steps(4, max_steps=100)

@@ -155,6 +155,36 @@ def test_a_shortcut_policy_samples_its_trained_step_sizes_with_one_call_each():
     assert policy.nfe_per_chunk == 4
 
 
+def test_the_shortcut_loss_is_flow_matching_plus_two_half_steps_on_a_share_of_the_batch():
+    policy = tiny_policy("shortcut_unet", max_steps=8, bootstrap_fraction=0.25)
+    model, batch, n = policy.diffusion, fork_batch(8), 2
+    calls, network = [], model.average_velocity
+
+    def recorded(z, t, t_end, cond):
+        out = network(z, t, t_end, cond)
+        calls.append({"z": z, "t": t, "t_end": t_end, "out": out.detach(), "grad": torch.is_grad_enabled()})
+        return out
+
+    model.average_velocity = recorded
+    torch.manual_seed(3)
+    model.compute_loss(batch).backward()
+    grads = [p.grad.clone() for p in policy.parameters()]
+    first, second, last = calls
+    assert not first["grad"] and not second["grad"] and last["grad"]
+    t, t_end = last["t"], last["t_end"]
+    d = t_end[:n] - t[:n]
+    assert set(d.tolist()) <= {1.0, 0.5, 0.25} and torch.equal(t_end[n:], t[n:])  # flow rows: the empty step
+    torch.testing.assert_close(second["t"], t[:n] + d / 2)
+    x1 = batch["action"]
+    x0 = (last["z"] - t[:, None, None] * x1) / (1 - t[:, None, None])
+    target = torch.cat([(first["out"] + second["out"]) / 2, (x1 - x0)[n:]])
+    policy.zero_grad()
+    prediction = network(last["z"], t, t_end, model._prepare_global_conditioning(batch))
+    (prediction - target).pow(2).mean().backward()
+    for ours, expected in zip(grads, [p.grad for p in policy.parameters()], strict=True):
+        torch.testing.assert_close(ours, expected, rtol=1e-4, atol=1e-6)
+
+
 def test_meanflow_jvp_through_the_unet_matches_finite_differences():
     policy = tiny_policy("meanflow_unet").double()
     model = policy.diffusion
@@ -185,8 +215,8 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("flow_unet", {"time_distribution": "beta"}, "Unknown time_distribution"),
         ("regression_unet", {"horizon": 10}, "horizon should be an integer multiple"),
         ("meanflow_unet", {"equal_time_fraction": 1.5}, "equal_time_fraction"),
-        ("shortcut_unet", {"num_inference_steps": 10}, "a power of two <= max_steps"),
-        ("shortcut_unet", {"num_inference_steps": 256}, "a power of two <= max_steps"),
+        ("shortcut_unet", {"num_inference_steps": 10}, "a power of two <= max_steps / 2"),
+        ("shortcut_unet", {"num_inference_steps": 128}, "a power of two <= max_steps / 2"),
         ("shortcut_unet", {"max_steps": 96}, "max_steps must be a power of two"),
         ("shortcut_unet", {"bootstrap_fraction": 0.0}, "bootstrap_fraction"),
         ("flow_unet", {"n_action_steps": 12}, "n_action_steps"),

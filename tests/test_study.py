@@ -187,6 +187,25 @@ def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_s
     assert run_steps("flow_unet_reflow_warm_seed1002", 20_000, {"rows": []}) == 5_000
 
 
+@pytest.mark.parametrize(
+    "policies,expected",
+    [
+        (
+            ["flow_unet_reflow_warm_seed1001", "diffusion"],
+            ["flow_unet_seed1001", "flow_unet_reflow_warm_seed1001", "diffusion"],
+        ),
+        (["flow_unet_reflow_warm", "flow_unet"], ["flow_unet", "flow_unet_reflow_warm"]),
+    ],
+)
+def test_the_runner_trains_a_reflow_runs_teacher_before_it(pusht_study, tmp_path, monkeypatch, policies, expected):
+    monkeypatch.setattr(pusht_study, "RESULTS", tmp_path / "results")
+    calls = []
+    monkeypatch.setattr(pusht_study, "train_and_evaluate", lambda run, steps, budget: calls.append((run, steps)))
+    monkeypatch.setattr(sys, "argv", ["pusht_study.py", "--policies", *policies])
+    pusht_study.main()
+    assert calls == [(run, 5_000 if "warm" in run else 20_000) for run in expected]
+
+
 def test_a_warm_started_run_inherits_the_teachers_recorded_cost_up_to_its_checkpoint(
     pusht_study, tmp_path, monkeypatch
 ):

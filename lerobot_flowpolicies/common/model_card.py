@@ -28,6 +28,11 @@ DESCRIPTIONS = {
         "MeanFlow (Geng et al. 2025): the UNet predicts the average velocity over a time interval, so one UNet "
         "call turns noise into an action chunk."
     ),
+    "shortcut_unet": (
+        "A shortcut model (Frans et al. 2025): the UNet is told its step size and trained so that one step of "
+        "size 2d equals two of size d, so one UNet call turns noise into an action chunk "
+        "(or K = 2, 4, ... calls with `--policy.num_inference_steps=K`)."
+    ),
 }
 
 

@@ -9,6 +9,8 @@ velocity. Self-consistency trains a step of size d as the mean of two steps of s
 with the right-hand side as a target without gradient: no teacher and no jvp. Step sizes are powers of two
 from 1 down to 2 / max_steps, each on its own grid of start times; the two half steps of the smallest size
 are empty-step (flow-matching) calls, as in the reference code, where the smallest step is the flow one.
+Unlike the reference code, the path is the plain linear one (no 1e-5 floor on the noise at t = 1) and
+neither the midpoint nor the target is clipped to [-4, 4].
 """
 
 import math
@@ -24,10 +26,13 @@ def sample_shortcut_steps(
     n: int, max_steps: int, *, device: torch.device | str | None = None, generator: torch.Generator | None = None
 ) -> tuple[Tensor, Tensor]:
     """(t, d), each (n,): step sizes d = 2^-k, the levels k = 0 .. log2(max_steps) - 1 in turn along the
-    batch (the reference code's equal shares), and t uniform on d's grid {0, d, ..., 1 - d}."""
+    batch from a random first one (the reference code's equal shares, and every level in turn when n is
+    smaller than their number), and t uniform on d's grid {0, d, ..., 1 - d}."""
     if max_steps < 2 or max_steps & (max_steps - 1):
         raise ValueError(f"max_steps must be a power of two >= 2, got {max_steps}")
-    levels = torch.arange(n, device=device) % int(math.log2(max_steps))
+    n_levels = int(math.log2(max_steps))
+    first = torch.randint(n_levels, (1,), generator=generator).to(device)
+    levels = (torch.arange(n, device=device) + first) % n_levels
     d = 2.0 ** -levels.float()
     t = torch.floor(torch.rand(n, device=device, generator=generator) / d) * d
     return t, d

@@ -12,7 +12,8 @@ class ShortcutUnetConfig(GenerativeUnetConfig):
     1 to `max_steps` sampling steps per chunk.
 
     Args:
-        num_inference_steps: sampling steps (NFE), a power of two up to `max_steps`: the step sizes trained.
+        num_inference_steps: sampling steps (NFE), a power of two up to `max_steps / 2`: the step sizes
+            trained (1 / max_steps is trained as the empty, flow-matching step only).
         max_steps: the finest grid of step sizes, 1 / max_steps; the reference code's 128.
         bootstrap_fraction: share of each batch trained on self-consistency targets (two half steps), the
             rest on flow matching; the reference code's 1/8.
@@ -29,10 +30,10 @@ class ShortcutUnetConfig(GenerativeUnetConfig):
         if self.max_steps < 2 or self.max_steps & (self.max_steps - 1):
             raise PolicyConfigError(f"max_steps must be a power of two >= 2, got {self.max_steps}")
         k = self.num_inference_steps
-        if k > self.max_steps or k & (k - 1):
+        if k > self.max_steps // 2 or k & (k - 1):
             raise PolicyConfigError(
-                f"num_inference_steps must be a power of two <= max_steps ({self.max_steps}), the step sizes "
-                f"trained; got {k}"
+                f"num_inference_steps must be a power of two <= max_steps / 2 ({self.max_steps // 2}), the step "
+                f"sizes trained; got {k}"
             )
         if not 0.0 < self.bootstrap_fraction < 1.0:
             raise PolicyConfigError(f"bootstrap_fraction must be in (0, 1), got {self.bootstrap_fraction}")
