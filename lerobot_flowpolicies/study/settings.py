@@ -62,10 +62,12 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "meanflow_unet_equal_wall_k1": ("meanflow_unet_equal_wall", {"num_inference_steps": 1}),
     "meanflow_unet_logit_normal_k1": ("meanflow_unet_logit_normal", {"num_inference_steps": 1}),
     **{f"shortcut_unet_k{k}": ("shortcut_unet", {"num_inference_steps": k}) for k in (1, 2, 4)},
+    "shortcut_unet_k1_temperature0.5": ("shortcut_unet", {"num_inference_steps": 1, "sampling_temperature": 0.5}),
 }
 
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
-# 100-episode evaluation and 400 more): diffusion's two samplers, flow at 10 steps and the one-step finalists
+# 100-episode evaluation and 400 more): diffusion's two samplers, flow at 10 steps, the one-step finalists and the
+# shortcut model at 2 steps
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL = (
     "diffusion_ddpm100",
@@ -77,6 +79,8 @@ LARGE_EVAL = (
     "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_warm_k1_temperature0.5",
     "shortcut_unet_k1",
+    "shortcut_unet_k1_temperature0.5",
+    "shortcut_unet_k2",
 )
 
 
