@@ -115,8 +115,9 @@ def large_eval_table(results: dict[str, dict]) -> list[str]:
 
 
 def seed_table(finals: dict[str, dict]) -> list[str]:
-    """Each repeated setting's final 100-episode success and average max reward for each training seed, and
-    the mean and standard deviation of the success rate over the seeds that ran."""
+    """Each repeated setting's final 100-episode success and average max reward for each training seed (a seed
+    whose run has not reached its final evaluation is left empty), and the mean and standard deviation of the
+    success rate over the seeds that ran."""
     seeds = (TRAINING_SEED, *EXTRA_SEEDS)
     rows = [
         "| setting | "
@@ -126,7 +127,7 @@ def seed_table(finals: dict[str, dict]) -> list[str]:
     ]
     for setting in [s for names in SEEDED.values() for s in names]:
         names = [setting if seed == TRAINING_SEED else seeded_setting(setting, seed) for seed in seeds]
-        results = [finals.get(name) for name in names]
+        results = [finals[name] if finals.get(name, {}).get("n_episodes") == 100 else None for name in names]
         rates = [100 * sum(r["successes"]) / r["n_episodes"] for r in results if r is not None]
         cells = [
             f"{100 * sum(r['successes']) / r['n_episodes']:.0f}, {r['avg_max_reward']:.3f}" if r else ""
@@ -151,7 +152,7 @@ def plot_nfe(finals: dict[str, dict], path: Path) -> None:
         # the interval, drawn as is: at 0 of n successes the rate k / n lies below it
         axes[0].vlines(x, [lo for _, lo, _ in rates], [hi for _, _, hi in rates], color=line.get_color())
         axes[1].plot(x, [r["avg_max_reward"] for _, r in points], marker=marker, label=label)
-    episodes = sorted({r["n_episodes"] for r in finals.values()})
+    episodes = sorted({finals[s]["n_episodes"] for curve in NFE_CURVES.values() for s in curve if s in finals})
     title = f"Push-T keypoints, final checkpoints, {'/'.join(map(str, episodes))} episodes"
     axes[0].set(xscale="log", xlabel="network calls per action chunk (NFE)", ylabel="success rate (%)", title=title)
     axes[1].set(xscale="log", xlabel="network calls per action chunk (NFE)", ylabel="average max reward")

@@ -241,3 +241,20 @@ def test_the_500_episode_table_pairs_each_setting_with_ddpm100_by_env_seed(tmp_p
     assert rows[3] == "| flow_unet_reflow_warm_k1 | 1 | 5000 | 75.0 (47.7-85.3) | 0.800 | 4 | 1 | 2 | 1 | 1.000 |"
     report.plot_nfe({"diffusion_ddpm100": reference, "flow_unet_reflow_warm_k1": one_step}, tmp_path / "nfe.png")
     assert (tmp_path / "nfe.png").stat().st_size > 0
+
+
+def test_the_seed_table_gives_each_seeds_final_100_episode_result_and_their_spread():
+    report = load_script("pusht_report")
+
+    def result(wins: int, n: int = 100) -> dict:
+        return {"n_episodes": n, "successes": [True] * wins + [False] * (n - wins), "avg_max_reward": 0.9}
+
+    finals = {
+        "diffusion_ddpm100": result(40),
+        "diffusion_seed1001_ddpm100": result(50),
+        "diffusion_seed1002_ddpm100": result(30, n=50),  # its run's 50-episode point: not final yet
+        "flow_unet_k10": result(60),
+    }
+    rows = report.seed_table(finals)
+    assert rows[2] == "| diffusion_ddpm100 | 40, 0.900 | 50, 0.900 |  | 2 | 45.0 ± 7.1 |"
+    assert rows[3] == "| flow_unet_k10 | 60, 0.900 |  |  | 1 |  |"
