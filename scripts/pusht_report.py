@@ -26,7 +26,7 @@ from scipy.stats import beta, binomtest
 
 from lerobot_flowpolicies.study.settings import (
     EXTRA_SEEDS,
-    LARGE_EVAL_EPISODES,
+    LARGE_EVAL_PREFIX,
     SEEDED,
     SETTINGS,
     TRAINING_SEED,
@@ -220,7 +220,7 @@ def main() -> None:
     large = {
         s: json.loads(p.read_text())
         for s in settings
-        for p in sorted((RESULTS / s).glob(f"episodes{LARGE_EVAL_EPISODES}_step_*.json"))[-1:]
+        for p in sorted((RESULTS / s).glob(f"{LARGE_EVAL_PREFIX}step_*.json"))[-1:]
     }
     tables = {"pusht_table": lines, "pusht_paired": paired, "pusht_500": large_eval_table(large)}
     tables["pusht_seeds"] = seed_table(finals)

@@ -44,6 +44,7 @@ from lerobot_flowpolicies.study.media import video_to_gif
 from lerobot_flowpolicies.study.settings import (
     LARGE_EVAL,
     LARGE_EVAL_EPISODES,
+    LARGE_EVAL_PREFIX,
     SETTINGS,
     TRAININGS,
     policy_flags,
@@ -83,7 +84,7 @@ def reflow_pairs(teacher: str, step: int) -> Path:
 
 
 def result_path(setting: str, step: int, n_episodes: int) -> Path:
-    prefix = f"episodes{n_episodes}_" if n_episodes == LARGE_EVAL_EPISODES else ""
+    prefix = LARGE_EVAL_PREFIX if n_episodes == LARGE_EVAL_EPISODES else ""
     return RESULTS / setting / f"{prefix}step_{step:06d}.json"
 
 

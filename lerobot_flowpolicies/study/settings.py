@@ -69,6 +69,7 @@ SETTINGS: dict[str, tuple[str, dict]] = {
 # 100-episode evaluation and 400 more): diffusion's two samplers, flow at 10 steps, the one-step finalists and the
 # shortcut model at 2 steps
 LARGE_EVAL_EPISODES = 500
+LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
 LARGE_EVAL = (
     "diffusion_ddpm100",
     "diffusion_ddim10",
