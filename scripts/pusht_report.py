@@ -128,13 +128,14 @@ def seed_table(finals: dict[str, dict]) -> list[str]:
     for setting in [s for names in SEEDED.values() for s in names]:
         names = [setting if seed == TRAINING_SEED else seeded_setting(setting, seed) for seed in seeds]
         results = [finals[name] if finals.get(name, {}).get("n_episodes") == 100 else None for name in names]
-        rates = [100 * sum(r["successes"]) / r["n_episodes"] for r in results if r is not None]
+        rates = [None if r is None else 100 * sum(r["successes"]) / r["n_episodes"] for r in results]
         cells = [
-            f"{100 * sum(r['successes']) / r['n_episodes']:.0f}, {r['avg_max_reward']:.3f}" if r else ""
-            for r in results
+            "" if r is None else f"{rate:.0f}, {r['avg_max_reward']:.3f}"
+            for rate, r in zip(rates, results, strict=True)
         ]
-        spread = f"{statistics.mean(rates):.1f} ± {statistics.stdev(rates):.1f}" if len(rates) > 1 else ""
-        rows.append(f"| {setting} | {' | '.join(cells)} | {len(rates)} | {spread} |")
+        ran = [rate for rate in rates if rate is not None]
+        spread = f"{statistics.mean(ran):.1f} ± {statistics.stdev(ran):.1f}" if len(ran) > 1 else ""
+        rows.append(f"| {setting} | {' | '.join(cells)} | {len(ran)} | {spread} |")
     return rows
 
 
@@ -222,8 +223,12 @@ def main() -> None:
         for s in settings
         for p in sorted((RESULTS / s).glob(f"{LARGE_EVAL_PREFIX}step_*.json"))[-1:]
     }
-    tables = {"pusht_table": lines, "pusht_paired": paired, "pusht_500": large_eval_table(large)}
-    tables["pusht_seeds"] = seed_table(finals)
+    tables = {
+        "pusht_table": lines,
+        "pusht_paired": paired,
+        "pusht_500": large_eval_table(large),
+        "pusht_seeds": seed_table(finals),
+    }
     for name, rows in tables.items():
         table = "\n".join(rows) + "\n"
         (REPO / f"report/results/{name}.md").write_text(table)

@@ -9,7 +9,7 @@ from lerobot_flowpolicies.common.configuration_unet_policy import GenerativeUnet
 @dataclass
 class ShortcutUnetConfig(GenerativeUnetConfig):
     """A shortcut model (Frans et al. 2025) with LeRobot's diffusion UNet: one network, one training phase,
-    1 to `max_steps` sampling steps per chunk.
+    1 to `max_steps / 2` sampling steps per chunk.
 
     Args:
         num_inference_steps: sampling steps (NFE), a power of two up to `max_steps / 2`: the step sizes
