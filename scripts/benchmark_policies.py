@@ -1,13 +1,16 @@
 """Training speed and per-chunk inference latency of every policy setting, in one run, on this machine.
 
     python scripts/benchmark_policies.py [--threads 2] [--train-steps 30] [--calls 100]
+        [--settings SETTING ...] [--output report/results/benchmark_cpu]
 
 All settings use the CPU keypoint config (configs/pusht_keypoints_cpu.json: UNet (64, 128, 256), batch 64)
 on the local Push-T keypoint dataset. Speed does not depend on the weights, so policies are built fresh
 (the reflow pairs table is random). Train step: preprocessor + forward + backward + Adam on a batch
 of real windows (data loading excluded). Latency: `predict_action_chunk` at batch 1, median of `--calls`
 calls. NFE: UNet calls per chunk, counted by a forward hook on the UNet (so LeRobot's diffusion is counted
-the same way). Writes report/results/benchmark_cpu.{json,md}.
+the same way). `--settings` measures some settings only (a training seed's repeat is never measured: its
+network and sampler are its run's); compare rows of one output only, since hosts differ between runs.
+Writes <output>.json and <output>.md (default report/results/benchmark_cpu.{json,md}).
 """
 
 import argparse
@@ -26,7 +29,7 @@ from torch.utils.data import default_collate
 import lerobot_flowpolicies  # noqa: F401
 from lerobot_flowpolicies.flow_unet.reflow_pairs import save_reflow_pairs
 from lerobot_flowpolicies.study.machine import describe_machine
-from lerobot_flowpolicies.study.settings import BASE_RUN, SETTINGS, TRAININGS
+from lerobot_flowpolicies.study.settings import REPEATS, SETTINGS, TRAININGS
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = json.loads((REPO / "configs/pusht_keypoints_cpu.json").read_text())
@@ -43,6 +46,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--train-steps", type=int, default=30)
     parser.add_argument("--calls", type=int, default=100)
+    measured = [setting for setting, (run, _) in SETTINGS.items() if run not in REPEATS]
+    parser.add_argument("--settings", nargs="+", default=measured, choices=measured, metavar="SETTING")
+    parser.add_argument("--output", type=Path, default=REPO / "report/results/benchmark_cpu")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -67,9 +73,8 @@ def main() -> None:
     )
 
     rows = []
-    for setting, (run, eval_overrides) in SETTINGS.items():
-        if run in BASE_RUN:  # a training seed's repeat: the same network and sampler as its run's
-            continue
+    for setting in args.settings:
+        run, eval_overrides = SETTINGS[setting]
         policy_type, train_overrides = TRAININGS[run]
         overrides = {k: (str(pairs) if v == "{pairs}" else v) for k, v in (train_overrides | eval_overrides).items()}
         cfg = policy_config(policy_type, overrides)
@@ -116,15 +121,15 @@ def main() -> None:
         print(rows[-1], flush=True)
 
     machine = describe_machine(torch_threads=args.threads)
-    out = {
-        "machine": machine,
-        "torch": torch.__version__,
-        "command": "python scripts/benchmark_policies.py "
-        f"--threads {args.threads} --train-steps {args.train_steps} --calls {args.calls}",
-        "rows": rows,
-    }
-    (REPO / "report/results").mkdir(parents=True, exist_ok=True)
-    (REPO / "report/results/benchmark_cpu.json").write_text(json.dumps(out, indent=1))
+    command = f"python scripts/benchmark_policies.py --threads {args.threads} --train-steps {args.train_steps} "
+    command += f"--calls {args.calls}"
+    if args.settings != measured:
+        command += f" --settings {' '.join(args.settings)}"
+    if args.output != REPO / "report/results/benchmark_cpu":
+        command += f" --output {args.output}"
+    out = {"machine": machine, "torch": torch.__version__, "command": command, "rows": rows}
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.with_suffix(".json").write_text(json.dumps(out, indent=1))
     lines = [
         f"Machine: {machine}; command: `{out['command']}`",
         "",
@@ -136,7 +141,7 @@ def main() -> None:
         f"{r['chunk_latency_ms_median']:.1f} ms | {r['chunk_latency_ms_p90']:.1f} ms |"
         for r in rows
     ]
-    (REPO / "report/results/benchmark_cpu.md").write_text("\n".join(lines) + "\n")
+    args.output.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

@@ -48,9 +48,8 @@ from lerobot_flowpolicies.study.settings import (
     SETTINGS,
     TRAININGS,
     policy_flags,
-    reflow_teacher,
+    reflow_source,
     run_steps,
-    teacher_step,
     training_seed,
 )
 from lerobot_flowpolicies.study.train import parse_train_log
@@ -126,10 +125,9 @@ def record_segment(run: str, from_step: int, to_step: int, wall: float, cmd: lis
     write_result(info_path, info)
 
 
-def draw_reflow_pairs(run: str, step: int) -> None:
-    """Draw the reflow pairs table from `run`'s teacher's checkpoint at `step`, and record its wall time as
-    part of `run`'s training cost (report/results/pusht/train_<run>.json)."""
-    teacher = reflow_teacher(run)
+def draw_reflow_pairs(run: str, teacher: str, step: int) -> None:
+    """Draw the reflow pairs table of `run` from the checkpoint of the run `teacher` at `step`, and record its
+    wall time as part of `run`'s training cost (report/results/pusht/train_<run>.json)."""
     pairs_path = reflow_pairs(teacher, step)
     cmd = [
         str(BIN / "lerobot-flowpolicies-reflow-pairs"),
@@ -236,10 +234,10 @@ def trainer_command(run: str, steps: int, budget: int) -> list[str]:
     (WORK / f"{run}.log").unlink(missing_ok=True)  # the log of the run this one replaces
     fill = {}
     if uses_reflow_pairs(run):
-        teacher, step = reflow_teacher(run), teacher_step(run, budget)
+        teacher, step = reflow_source(run, budget)
         fill = {"pairs": reflow_pairs(teacher, step), "teacher": checkpoint(teacher, step)}
         if not fill["pairs"].exists():
-            draw_reflow_pairs(run, step)
+            draw_reflow_pairs(run, teacher, step)
     policy_type, overrides = TRAININGS[run]
     return [
         sys.executable,
@@ -382,7 +380,7 @@ def main() -> None:
     # a reflow run with neither checkpoints nor pairs yet needs its teacher's checkpoint: train the teacher first
     teachers = set()
     for run in [run for run in runs if uses_reflow_pairs(run)]:
-        teacher, step = reflow_teacher(run), teacher_step(run, args.steps)
+        teacher, step = reflow_source(run, args.steps)
         if (
             results_missing(run, steps[run])
             and saved_step(run) == 0

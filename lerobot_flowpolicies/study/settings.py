@@ -4,7 +4,7 @@ and the figures. Overrides are policy-config fields; `policy_flags` turns them i
 from pathlib import Path
 
 # training run -> (policy type, config overrides); "{pairs}" is the reflow pairs table drawn from a checkpoint
-# of the flow_unet run (`REFLOW_TEACHER`), "{teacher}" that checkpoint
+# of the flow_unet run (`REFLOW_TEACHER`, `reflow_source`), "{teacher}" that checkpoint
 TRAININGS: dict[str, tuple[str, dict]] = {
     "diffusion": ("diffusion", {}),
     "regression_unet": ("regression_unet", {}),
@@ -107,11 +107,9 @@ def seeded_setting(setting: str, seed: int) -> str:
     return seeded(run, seed) + setting.removeprefix(run)
 
 
-SEEDS: dict[str, int] = {seeded(run, seed): seed for run in SEEDED for seed in EXTRA_SEEDS}
-"""Each extra-seed training run -> its seed."""
-BASE_RUN: dict[str, str] = {seeded(run, seed): run for run in SEEDED for seed in EXTRA_SEEDS}
-"""Each extra-seed training run -> the run it repeats."""
-TRAININGS.update({run: TRAININGS[base] for run, base in BASE_RUN.items()})
+REPEATS: dict[str, tuple[str, int]] = {seeded(run, seed): (run, seed) for run in SEEDED for seed in EXTRA_SEEDS}
+"""Each extra-seed training run -> (the run it repeats, its seed)."""
+TRAININGS.update({run: TRAININGS[base] for run, (base, _) in REPEATS.items()})
 SETTINGS.update(
     {
         seeded_setting(setting, seed): (seeded(run, seed), SETTINGS[setting][1])
@@ -122,13 +120,20 @@ SETTINGS.update(
 )
 
 
+def base_run(run: str) -> str:
+    """The run that `run` repeats with another training seed, else `run` itself."""
+    return REPEATS.get(run, (run, TRAINING_SEED))[0]
+
+
 def training_seed(run: str) -> int:
-    return SEEDS.get(run, TRAINING_SEED)
+    return REPEATS.get(run, (run, TRAINING_SEED))[1]
 
 
-def reflow_teacher(run: str) -> str:
-    """The training run whose checkpoint draws the reflow run `run`'s pairs: `REFLOW_TEACHER`, of `run`'s seed."""
-    return seeded(REFLOW_TEACHER, SEEDS[run]) if run in SEEDS else REFLOW_TEACHER
+def reflow_source(run: str, budget: int) -> tuple[str, int]:
+    """(teacher run, step): the checkpoint that draws the reflow run `run`'s pairs and gives a warm-started
+    run its first weights. The teacher is `REFLOW_TEACHER` trained with `run`'s seed."""
+    teacher = seeded(REFLOW_TEACHER, training_seed(run)) if run in REPEATS else REFLOW_TEACHER
+    return teacher, round(budget * REFLOW_TEACHER_FRACTION[base_run(run)])
 
 
 def nfe(setting: str) -> int:
@@ -146,11 +151,6 @@ def checkpoint(work_dir: Path, run: str, step: int) -> Path:
     return work_dir / run / "checkpoints" / f"{step:06d}" / "pretrained_model"
 
 
-def teacher_step(run: str, budget: int) -> int:
-    """The step of the `reflow_teacher(run)` checkpoint that draws the reflow run `run`'s pairs."""
-    return round(budget * REFLOW_TEACHER_FRACTION[BASE_RUN.get(run, run)])
-
-
 def warm_started(run: str) -> bool:
     """Whether `run` starts from its reflow teacher's weights."""
     return "{teacher}" in TRAININGS[run][1].values()
@@ -161,7 +161,7 @@ def run_steps(run: str, budget: int, benchmark: dict) -> int:
     `EQUAL_WALL` run the budget scaled by the benchmark's (report/results/benchmark_cpu.json) train step
     times, to the nearest 100."""
     if warm_started(run):
-        return budget - teacher_step(run, budget)
+        return budget - reflow_source(run, budget)[1]
     if run not in EQUAL_WALL:
         return budget
     reference, own = EQUAL_WALL[run]
