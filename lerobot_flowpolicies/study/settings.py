@@ -51,10 +51,14 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "flow_unet_k1_temperature0.5": ("flow_unet", {"num_inference_steps": 1, "sampling_temperature": 0.5}),
     "flow_unet_reflow_k1": ("flow_unet_reflow", {"num_inference_steps": 1}),
     "flow_unet_reflow_warm_k1": ("flow_unet_reflow_warm", {"num_inference_steps": 1}),
-    "flow_unet_reflow_warm_k1_temperature0.5": (
-        "flow_unet_reflow_warm",
-        {"num_inference_steps": 1, "sampling_temperature": 0.5},
-    ),
+    # the one-step finalist's temperature sweep, down to a deterministic policy (T = 0: no randomness at all)
+    **{
+        f"flow_unet_reflow_warm_k1_temperature{t}": (
+            "flow_unet_reflow_warm",
+            {"num_inference_steps": 1, "sampling_temperature": t},
+        )
+        for t in (0.5, 0.25, 0)
+    },
     # replanning: the one-step student executes 4 or 1 of its 16 actions (n_action_steps) before the next call
     "flow_unet_reflow_warm_k1_actions4": ("flow_unet_reflow_warm", {"num_inference_steps": 1, "n_action_steps": 4}),
     "flow_unet_reflow_warm_k1_actions1": ("flow_unet_reflow_warm", {"num_inference_steps": 1, "n_action_steps": 1}),
@@ -66,8 +70,8 @@ SETTINGS: dict[str, tuple[str, dict]] = {
 }
 
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
-# 100-episode evaluation and 400 more): diffusion's two samplers, flow at 10 steps, the one-step finalists and the
-# shortcut model at 2 steps
+# 100-episode evaluation and 400 more): diffusion's two samplers, flow at 10 steps, the one-step finalists (the
+# warm-started student at temperatures 1 to 0) and the shortcut model at 2 steps
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
 LARGE_EVAL = (
@@ -79,6 +83,8 @@ LARGE_EVAL = (
     "flow_unet_k1_temperature0.5",
     "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_warm_k1_temperature0.5",
+    "flow_unet_reflow_warm_k1_temperature0.25",
+    "flow_unet_reflow_warm_k1_temperature0",
     "shortcut_unet_k1",
     "shortcut_unet_k1_temperature0.5",
     "shortcut_unet_k2",
