@@ -33,6 +33,7 @@ from lerobot_flowpolicies.study.settings import REPEATS, SETTINGS, TRAININGS
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = json.loads((REPO / "configs/pusht_keypoints_cpu.json").read_text())
+DEFAULT_OUTPUT = REPO / "report/results/benchmark_cpu"
 
 
 def policy_config(policy_type: str, overrides: dict) -> PreTrainedConfig:
@@ -48,7 +49,7 @@ def main() -> None:
     parser.add_argument("--calls", type=int, default=100)
     measured = [setting for setting, (run, _) in SETTINGS.items() if run not in REPEATS]
     parser.add_argument("--settings", nargs="+", default=measured, choices=measured, metavar="SETTING")
-    parser.add_argument("--output", type=Path, default=REPO / "report/results/benchmark_cpu")
+    parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -125,7 +126,7 @@ def main() -> None:
     command += f"--calls {args.calls}"
     if args.settings != measured:
         command += f" --settings {' '.join(args.settings)}"
-    if args.output != REPO / "report/results/benchmark_cpu":
+    if args.output != DEFAULT_OUTPUT:
         command += f" --output {args.output}"
     out = {"machine": machine, "torch": torch.__version__, "command": command, "rows": rows}
     args.output.parent.mkdir(parents=True, exist_ok=True)
