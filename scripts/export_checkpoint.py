@@ -22,7 +22,7 @@ from lerobot.envs.configs import EnvConfig
 
 import lerobot_flowpolicies  # noqa: F401  (registers the policy types)
 from lerobot_flowpolicies.common.model_card import dataset_card_fields, make_model_card
-from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint, nfe
+from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint, nfe, policy_flags
 from lerobot_flowpolicies.study.train import parse_train_log
 
 REPO = Path(__file__).resolve().parents[1]
@@ -49,13 +49,14 @@ def check_logged_losses(run: str) -> None:
 
 def measured_results(run: str, step: int) -> list[dict]:
     """The committed evaluations (100 episodes, and 500 where run) of every setting of `run` at `step`, with
-    its setting's network calls."""
+    its setting's network calls and `lerobot-eval` flags."""
     rows = []
-    for setting, (training_run, _) in SETTINGS.items():
+    for setting, (training_run, overrides) in SETTINGS.items():
         paths = sorted((RESULTS / setting).glob(f"*step_{step:06d}.json"), reverse=True)  # step_ before episodes
         for path in paths if training_run == run else []:
             result = json.loads(path.read_text())
-            rows.append(result | {"nfe": nfe(setting), "command": relative(result["command"])})
+            flags = " ".join(policy_flags(overrides))
+            rows.append(result | {"nfe": nfe(setting), "flags": flags, "command": relative(result["command"])})
     return rows
 
 

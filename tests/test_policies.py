@@ -19,6 +19,7 @@ from policy_helpers import (
 )
 
 from lerobot_flowpolicies.common.configuration_unet_policy import PolicyConfigError
+from lerobot_flowpolicies.common.model_card import make_model_card
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
 from lerobot_flowpolicies.flow_unet.reflow_pairs import save_reflow_pairs
 from lerobot_flowpolicies.flows import euler
@@ -396,3 +397,14 @@ def test_keypoints_are_normalized_like_the_agent_position(policy_type):
     )
     assert torch.allclose(batch["observation.environment_state"], torch.ones(1, 4))
     assert torch.allclose(batch["observation.state"], torch.ones(1, 2))
+
+
+def test_the_model_card_lists_each_result_with_the_flags_that_evaluate_it():
+    row = {"setting": "s", "nfe": 1, "n_episodes": 500, "env_seeds": (100000, 100499), "pc_success": 41.2}
+    results = [
+        row | {"flags": "--policy.num_inference_steps=1", "avg_max_reward": 0.93},
+        row | {"flags": "--policy.sampling_temperature=0.5", "avg_max_reward": 0.899},
+    ]
+    card = make_model_card(tiny_config("flow_unet"), "user/data", results=results).text
+    assert "| s | `--policy.num_inference_steps=1` | 1 | 500 (100000-100499) | 41% | 0.930 |" in card
+    assert "| s | `--policy.sampling_temperature=0.5` | 1 | 500 (100000-100499) | 41% | 0.899 |" in card

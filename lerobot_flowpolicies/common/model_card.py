@@ -62,7 +62,8 @@ def make_model_card(
         dataset: episodes, frames, fps of the training dataset, or None.
         started_from: what a fine-tuned checkpoint's training started from (its `pretrained_path`), or None.
         env: the environment it was trained for (the usage example's `--env.*` flags), or None.
-        results: rows with setting, nfe, n_episodes, env_seeds (first, last), pc_success, avg_max_reward.
+        results: rows with setting, flags (the `--policy.*` flags that evaluate it), nfe, n_episodes,
+            env_seeds (first, last), pc_success, avg_max_reward.
         results_note: a line under the results table (how and where they were measured).
     """
     policy_type = config.type
