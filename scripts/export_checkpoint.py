@@ -52,10 +52,12 @@ def measured_results(run: str, step: int) -> list[dict]:
     its setting's network calls and `lerobot-eval` flags."""
     rows = []
     for setting, (training_run, overrides) in SETTINGS.items():
+        if training_run != run:
+            continue
+        flags = " ".join(policy_flags(overrides))
         paths = sorted((RESULTS / setting).glob(f"*step_{step:06d}.json"), reverse=True)  # step_ before episodes
-        for path in paths if training_run == run else []:
+        for path in paths:
             result = json.loads(path.read_text())
-            flags = " ".join(policy_flags(overrides))
             rows.append(result | {"nfe": nfe(setting), "flags": flags, "command": relative(result["command"])})
     return rows
 
