@@ -1,3 +1,3 @@
 """Entry module for LeRobot's third-party plugin discovery: importing it registers our policy types."""
 
-import lerobot_flowpolicies  # noqa: F401
+import lerobot_flowpolicies.registry  # noqa: F401

@@ -1,14 +1,7 @@
 """lerobot-flowpolicies: `regression_unet`, `flow_unet`, `meanflow_unet` and `shortcut_unet` policy types for
-LeRobot.
+LeRobot, and the flow math they share with the toy study (`flows`, free of LeRobot).
 
-Importing the package registers the four configuration classes with LeRobot's `PreTrainedConfig`
-registry; LeRobot then finds each policy class in the sibling `modeling_*` module and its processors in
-`processor_*` by naming convention.
+Importing the package imports nothing else: the types are registered with LeRobot by
+`lerobot_flowpolicies.registry`, which LeRobot imports at start-up through the entry module
+`lerobot_policy_flowpolicies`.
 """
-
-from lerobot_flowpolicies.flow_unet import FlowUnetConfig
-from lerobot_flowpolicies.meanflow_unet import MeanflowUnetConfig
-from lerobot_flowpolicies.regression_unet import RegressionUnetConfig
-from lerobot_flowpolicies.shortcut_unet import ShortcutUnetConfig
-
-__all__ = ["FlowUnetConfig", "MeanflowUnetConfig", "RegressionUnetConfig", "ShortcutUnetConfig"]

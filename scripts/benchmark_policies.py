@@ -26,8 +26,9 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 from torch.utils.data import default_collate
 
-import lerobot_flowpolicies  # noqa: F401
-from lerobot_flowpolicies.flow_unet.reflow_pairs import save_reflow_pairs
+import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
+from lerobot_flowpolicies.common.nfe import UnetCallCounter
+from lerobot_flowpolicies.common.reflow_pairs import save_reflow_pairs
 from lerobot_flowpolicies.study.machine import describe_machine
 from lerobot_flowpolicies.study.settings import REPEATS, SETTINGS, TRAININGS
 
@@ -81,8 +82,7 @@ def main() -> None:
         cfg = policy_config(policy_type, overrides)
         policy = make_policy(cfg, ds_meta=dataset.meta)
         pre, _ = make_pre_post_processors(cfg, dataset_stats=dataset.meta.stats)
-        calls = []
-        policy.diffusion.unet.register_forward_hook(lambda *_, calls=calls: calls.append(1))
+        calls = UnetCallCounter(policy.diffusion.unet)
 
         optimizer = cfg.get_optimizer_preset().build(policy.parameters())
         policy.train()
@@ -103,7 +103,7 @@ def main() -> None:
         latencies = []
         with torch.no_grad():
             for i in range(args.calls + 5):
-                calls.clear()
+                calls.reset()
                 start = time.perf_counter()
                 policy.predict_action_chunk(obs)
                 if i >= 5:
@@ -112,7 +112,7 @@ def main() -> None:
             {
                 "setting": setting,
                 "policy_type": policy_type,
-                "nfe_per_chunk": len(calls),
+                "nfe_per_chunk": calls.calls,
                 "train_step_s": statistics.median(step_times),
                 "train_steps_per_s": 1 / statistics.median(step_times),
                 "chunk_latency_ms_median": 1000 * statistics.median(latencies),

@@ -20,8 +20,9 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 
-import lerobot_flowpolicies  # noqa: F401  (registers the policy types)
+import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
 from lerobot_flowpolicies.common.model_card import dataset_card_fields, make_model_card
+from lerobot_flowpolicies.study.machine import describe_machine
 from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint, nfe, policy_flags
 from lerobot_flowpolicies.study.train import parse_train_log
 
@@ -35,16 +36,25 @@ def relative(command: str) -> str:
     return command.replace(f"{REPO}/", "")
 
 
-def check_logged_losses(run: str) -> None:
-    """Raise unless the retrained run logged the committed run's losses, to the logged digits (the study's
-    trainer starts a fresh log with a fresh run)."""
-    committed = [row["loss"] for row in json.loads((RESULTS / f"train_{run}.json").read_text())["train_log"]]
-    logged = [row["loss"] for row in parse_train_log((WORK / f"{run}.log").read_text())]
+def check_logged_losses(committed_path: Path, log_path: Path) -> None:
+    """Raise unless the retrained run's log (`log_path`, the study trainer's) holds the losses of the committed
+    run (`committed_path`, its train_<run>.json), to the logged digits.
+
+    Assumes the machine: the trainer is deterministic on one machine, but another CPU model's kernels can round
+    differently and a 20,000-step run then drifts off the committed losses. The error names both machines."""
+    committed_run = json.loads(committed_path.read_text())
+    committed = [row["loss"] for row in committed_run["train_log"]]
+    logged = [row["loss"] for row in parse_train_log(log_path.read_text())]
+    machines = sorted({segment.get("machine", "not recorded") for segment in committed_run["segments"]})
+    where = f"(committed run trained on: {'; '.join(machines)}; this machine: {describe_machine()})"
     if len(logged) != len(committed):
-        raise SystemExit(f"{run}: the log holds {len(logged)} losses, the committed run {len(committed)}")
+        raise SystemExit(f"{log_path.name}: the log holds {len(logged)} losses, the committed run {len(committed)}")
     for i, (ours, theirs) in enumerate(zip(logged, committed, strict=True)):
         if ours != theirs:
-            raise SystemExit(f"{run}: logged loss {i} is {ours}, the committed run's {theirs}")
+            raise SystemExit(
+                f"{log_path.name}: logged loss {i} is {ours}, the committed run's {theirs} {where}. On the same "
+                "machine this means other code or settings; on another CPU model it can be its rounding alone."
+            )
 
 
 def measured_results(run: str, step: int) -> list[dict]:
@@ -70,7 +80,7 @@ def main() -> None:
     source = checkpoint(WORK, args.run, args.step)
     if not source.is_dir():
         raise SystemExit(f"No checkpoint at {source}: train it with python scripts/pusht_study.py")
-    check_logged_losses(args.run)
+    check_logged_losses(RESULTS / f"train_{args.run}.json", WORK / f"{args.run}.log")
     target = REPO / "report/checkpoints" / args.run
     shutil.rmtree(target, ignore_errors=True)
     shutil.copytree(source, target)

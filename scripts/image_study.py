@@ -42,7 +42,8 @@ import torch
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.factory import get_policy_class
 
-import lerobot_flowpolicies  # noqa: F401  (registers flow_unet)
+import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
+from lerobot_flowpolicies.common.nfe import UnetCallCounter
 from lerobot_flowpolicies.datasets.pusht_zarr import DEFAULT_REPO_ID, convert
 from lerobot_flowpolicies.study.machine import describe_machine, git_revision, usable_cpu_cores
 from lerobot_flowpolicies.study.settings import SETTINGS, TRAININGS, policy_flags
@@ -137,12 +138,11 @@ def chunk_latency(checkpoint: str, overrides: dict, device: str, calls: int = 5,
     cfg = PreTrainedConfig.from_pretrained(checkpoint, cli_overrides=[f"--{k}={v}" for k, v in overrides.items()])
     cfg.device = device
     policy = get_policy_class(cfg.type).from_pretrained(checkpoint, config=cfg).eval()
-    unet_calls = []
-    policy.diffusion.unet.register_forward_hook(lambda *_: unet_calls.append(1))
+    unet_calls = UnetCallCounter(policy.diffusion.unet)
     obs = {key: torch.rand(1, cfg.n_obs_steps, *ft.shape, device=device) for key, ft in cfg.input_features.items()}
     times = []
     for _ in range(warmup + calls):
-        unet_calls.clear()
+        unet_calls.reset()
         if device.startswith("cuda"):
             torch.cuda.synchronize()
         start = time.perf_counter()
@@ -150,7 +150,7 @@ def chunk_latency(checkpoint: str, overrides: dict, device: str, calls: int = 5,
         if device.startswith("cuda"):
             torch.cuda.synchronize()
         times.append(1000 * (time.perf_counter() - start))
-    return {"latency_ms": statistics.median(times[warmup:]), "latencies_ms": times[warmup:], "nfe": len(unet_calls)}
+    return {"latency_ms": statistics.median(times[warmup:]), "latencies_ms": times[warmup:], "nfe": unet_calls.calls}
 
 
 def eval_command(setting: str, checkpoint: str, args: argparse.Namespace) -> list[str]:

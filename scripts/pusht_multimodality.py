@@ -30,7 +30,7 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
-import lerobot_flowpolicies  # noqa: F401
+import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
 from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env, place_state
 from lerobot_flowpolicies.datasets.pusht_zarr import load_pusht_zarr
 from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint

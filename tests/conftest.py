@@ -7,12 +7,20 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 import pytest
 import torch
 
-torch.set_num_threads(2)
+from lerobot_flowpolicies.study.machine import describe_machine
+
+TORCH_THREADS = 2  # every test's torch threads, on any machine
+torch.set_num_threads(TORCH_THREADS)
+MACHINE = describe_machine(TORCH_THREADS)
 
 REPO = Path(__file__).resolve().parents[1]
 PUSHT_ZARR = Path(os.environ.get("PUSHT_ZARR", REPO.parent / "shared/data/pusht/pusht_cchi_v7_replay.zarr"))
 TINY_REPO_ID = "flowpolicies/pusht_tiny"
 TINY_IMAGES_REPO_ID = "flowpolicies/pusht_images_tiny"
+
+
+def pytest_report_header(config) -> str:
+    return f"machine: {MACHINE}"
 
 
 @pytest.fixture(scope="session")

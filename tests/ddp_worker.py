@@ -16,7 +16,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 from torch.utils.data import default_collate
 
-import lerobot_flowpolicies  # noqa: F401
+import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
 
 
 def main() -> None:

@@ -5,7 +5,7 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import get_policy_class
 
-import lerobot_flowpolicies  # noqa: F401  (registers the policy types)
+import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
 
 HORIZON, N_OBS = 8, 2
 FORK_FRAMES = 64
@@ -76,6 +76,6 @@ def sample_chunks(policy, n: int, seed: int = 1) -> torch.Tensor:
     g = torch.Generator().manual_seed(seed)
     noise = torch.randn(n, HORIZON, 2, generator=g)
     with torch.no_grad():
-        global_cond = policy.diffusion._prepare_global_conditioning(batch)
-        policy.diffusion.last_nfe = 0
+        global_cond = policy.diffusion.encode_observations(batch)
+        policy.diffusion.unet_calls.reset()
         return policy.diffusion.conditional_sample(n, global_cond=global_cond, noise=noise)

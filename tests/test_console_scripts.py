@@ -10,6 +10,8 @@ import pytest
 from conftest import REPO, TINY_REPO_ID, tiny_train_args
 from safetensors import safe_open
 
+from lerobot_flowpolicies.registry import POLICY_TYPES
+
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "SDL_VIDEODRIVER": "dummy", "OMP_NUM_THREADS": "2"}
 pytestmark = pytest.mark.slow
@@ -29,7 +31,7 @@ def test_lerobot_discovers_the_plugin_by_itself():
         "print(sorted(t for t in C.get_known_choices() if t.endswith('_unet')))"
     )
     out = run(sys.executable, "-c", code).stdout
-    assert "['flow_unet', 'meanflow_unet', 'regression_unet', 'shortcut_unet']" in out
+    assert str(sorted(POLICY_TYPES)) in out
 
 
 def train_tiny(policy_type: str, root: Path, out: Path, *extra: str, images: bool = False, steps: int = 4) -> Path:
@@ -56,18 +58,15 @@ def eval_one_episode(checkpoint: Path, out: Path, *extra: str, obs_type: str = "
     return json.loads((out / "eval_info.json").read_text())["overall"]
 
 
-@pytest.mark.parametrize(
-    "policy_type,eval_flags",
-    [
-        ("regression_unet", ()),
-        ("flow_unet", ("--policy.num_inference_steps=1",)),
-        ("meanflow_unet", ()),
-        ("shortcut_unet", ("--policy.num_inference_steps=2",)),
-        ("diffusion", ("--policy.num_inference_steps=2",)),
-    ],
-)
-def test_train_then_eval(policy_type, eval_flags, tiny_pusht, tmp_path):
+# evaluation flags that keep the one-episode check fast; every other registered type evaluates as configured
+FAST_EVAL = {"flow_unet": ("--policy.num_inference_steps=1",), "shortcut_unet": ("--policy.num_inference_steps=2",)}
+
+
+@pytest.mark.parametrize("policy_type", [*POLICY_TYPES, "diffusion"])
+def test_train_then_eval(policy_type, tiny_pusht, tmp_path):
+    """Every registered type (and LeRobot's diffusion) trains with lerobot-train and evaluates with lerobot-eval."""
     checkpoint = train_tiny(policy_type, tiny_pusht.root, tmp_path / "train")
+    eval_flags = FAST_EVAL.get(policy_type, ("--policy.num_inference_steps=2",) if policy_type == "diffusion" else ())
     overall = eval_one_episode(checkpoint, tmp_path / "eval", *eval_flags)
     assert overall["n_episodes"] == 1 and 0.0 <= overall["avg_max_reward"] <= 1.0
 
@@ -186,8 +185,8 @@ def test_reflow_pairs_hold_the_teachers_solution_for_each_frame_and_train_a_stud
     from lerobot.policies.factory import make_pre_post_processors
     from torch.utils.data import default_collate
 
+    from lerobot_flowpolicies.common.reflow_pairs import load_reflow_pairs
     from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
-    from lerobot_flowpolicies.flow_unet.reflow_pairs import load_reflow_pairs
 
     teacher = train_tiny("flow_unet", tiny_pusht.root, tmp_path / "teacher", "--seed=7")  # the students': 1000
     pairs = tmp_path / "pairs.safetensors"
@@ -214,7 +213,7 @@ def test_reflow_pairs_hold_the_teachers_solution_for_each_frame_and_train_a_stud
     )
     for i in (0, 57, tiny_pusht.num_frames - 1):
         with torch.no_grad():
-            cond = policy.diffusion._prepare_global_conditioning(preprocessor(default_collate([dataset[i]])))
+            cond = policy.diffusion.encode_observations(preprocessor(default_collate([dataset[i]])))
             expected = policy.diffusion.conditional_sample(2, global_cond=cond.expand(2, -1), noise=noise[i])
         torch.testing.assert_close(action[i], expected, rtol=1e-4, atol=1e-5)
     student = train_tiny(

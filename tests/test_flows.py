@@ -1,4 +1,6 @@
 import math
+import subprocess
+import sys
 
 import ot
 import pytest
@@ -197,3 +199,15 @@ def test_shortcut_steps_cover_every_level_on_its_grid():
     assert len(set(small.tolist())) == 7  # batches smaller than the levels still train every level in turn
     with pytest.raises(ValueError, match="power of two"):
         sample_shortcut_steps(4, max_steps=100)
+
+
+def test_the_flow_math_imports_and_runs_without_lerobot():
+    """`flows` is free of LeRobot: it imports, and integrates, in a Python where `import lerobot` fails."""
+    code = (
+        "import sys; sys.modules['lerobot'] = None; "  # any import of lerobot now raises ImportError
+        "import torch, lerobot_flowpolicies.flows as f; "
+        "print(f.euler(lambda x, t: torch.ones_like(x), torch.zeros(2, 3), 4).sum().item())"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "6.0"

@@ -4,62 +4,31 @@ from pathlib import Path
 
 import pytest
 import torch
+from learned_checks import CHECKS
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.factory import get_policy_class
-from policy_helpers import (
-    FORK_FRAMES,
-    HORIZON,
-    N_OBS,
-    branch_chunk,
-    fork_batch,
-    sample_chunks,
-    tiny_config,
-    tiny_policy,
-    train,
-)
+from policy_helpers import FORK_FRAMES, HORIZON, N_OBS, fork_batch, sample_chunks, tiny_config, tiny_policy, train
 
 from lerobot_flowpolicies.common.configuration_unet_policy import PolicyConfigError
 from lerobot_flowpolicies.common.model_card import make_model_card
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
-from lerobot_flowpolicies.flow_unet.reflow_pairs import save_reflow_pairs
+from lerobot_flowpolicies.common.reflow_pairs import save_reflow_pairs
 from lerobot_flowpolicies.flows import euler
-
-POLICY_TYPES = ("regression_unet", "flow_unet", "meanflow_unet", "shortcut_unet")
-
-
-def branch_distances(chunks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """RMS distance of each chunk (n, T, 2) to the nearest branch, and its sign (+1 / -1 branch)."""
-    plus = branch_chunk()
-    d_plus = (chunks - plus).pow(2).mean(dim=(1, 2)).sqrt()
-    d_minus = (chunks + plus).pow(2).mean(dim=(1, 2)).sqrt()
-    return torch.minimum(d_plus, d_minus), torch.where(d_plus < d_minus, 1.0, -1.0)
+from lerobot_flowpolicies.registry import POLICY_TYPES
 
 
-@pytest.mark.parametrize(
-    "policy_type,steps,overrides",
-    [("flow_unet", 400, {}), ("meanflow_unet", 600, {}), ("shortcut_unet", 600, {"num_inference_steps": 4})],
-)
-def test_generative_policies_sample_both_branches_of_a_fork(policy_type, steps, overrides):
-    policy = tiny_policy(policy_type, **overrides)
-    train(policy, steps)
-    chunks = sample_chunks(policy, 256)
-    dist, side = branch_distances(chunks)
-    gap = float(branch_chunk().pow(2).mean().sqrt())  # distance from a branch to their average (0)
-    near = dist < 0.25 * gap
-    assert float(near.float().mean()) > 0.8, f"only {float(near.float().mean()):.2f} of samples near a branch"
-    share_plus = float((side[near] > 0).float().mean())
-    assert 0.2 < share_plus < 0.8, f"one branch dominates: {share_plus:.2f} on +"
+@pytest.mark.parametrize("check", ["fork_flow_unet", "fork_meanflow_unet", "fork_shortcut_unet"])
+def test_generative_policies_sample_both_branches_of_a_fork(check):
+    """Nearly every sample lies near one of the two demonstrated chunks, and both are sampled."""
+    values, policy = CHECKS[check].run()
+    CHECKS[check].assert_bounds(values)
     assert policy.nfe_per_chunk == policy.config.num_inference_steps
 
 
 def test_regression_predicts_the_average_of_the_fork():
-    policy = tiny_policy("regression_unet")
-    train(policy, 300)
-    chunks = sample_chunks(policy, 16)
-    dist, _ = branch_distances(chunks)
-    gap = float(branch_chunk().pow(2).mean().sqrt())
-    assert float(chunks.pow(2).mean().sqrt()) < 0.15 * gap  # near the mean (zero) ...
-    assert float(dist.min()) > 0.75 * gap  # ... and far from both demonstrated chunks
+    """Near the average of the two demonstrated chunks (zero), and far from both."""
+    values, policy = CHECKS["fork_regression_unet"].run()
+    CHECKS["fork_regression_unet"].assert_bounds(values)
     assert policy.nfe_per_chunk == 1
 
 
@@ -95,7 +64,7 @@ def test_num_inference_steps_is_the_nfe_and_k1_is_one_euler_step():
     train(policy, 2)
     batch = fork_batch(3)
     noise = torch.randn(3, 8, 2)
-    global_cond = policy.diffusion._prepare_global_conditioning(batch)
+    global_cond = policy.diffusion.encode_observations(batch)
     policy.diffusion.generate_actions(batch, noise=noise)
     assert policy.nfe_per_chunk == 5
     policy.config.num_inference_steps = 1  # what --policy.num_inference_steps=1 sets at eval time
@@ -111,7 +80,7 @@ def test_the_sampling_temperature_scales_the_prior_noise(policy_type):
     policy = tiny_policy(policy_type, num_inference_steps=1)
     batch = fork_batch(4)
     with torch.no_grad():
-        cond = policy.diffusion._prepare_global_conditioning(batch)
+        cond = policy.diffusion.encode_observations(batch)
         torch.manual_seed(7)
         unit = policy.diffusion.prior_noise(4)  # the default temperature, 1
         policy.config.sampling_temperature = 0.5
@@ -146,7 +115,7 @@ def test_a_shortcut_policy_samples_its_trained_step_sizes_with_one_call_each():
     batch = fork_batch(3)
     noise = torch.randn(3, HORIZON, 2)
     with torch.no_grad():
-        cond = policy.diffusion._prepare_global_conditioning(batch)
+        cond = policy.diffusion.encode_observations(batch)
         x = noise
         for i in range(4):
             t = torch.full((3,), i / 4)
@@ -180,7 +149,7 @@ def test_the_shortcut_loss_is_flow_matching_plus_two_half_steps_on_a_share_of_th
     x0 = (last["z"] - t[:, None, None] * x1) / (1 - t[:, None, None])
     target = torch.cat([(first["out"] + second["out"]) / 2, (x1 - x0)[n:]])
     policy.zero_grad()
-    prediction = network(last["z"], t, t_end, model._prepare_global_conditioning(batch))
+    prediction = network(last["z"], t, t_end, model.encode_observations(batch))
     (prediction - target).pow(2).mean().backward()
     for ours, expected in zip(grads, [p.grad for p in policy.parameters()], strict=True):
         torch.testing.assert_close(ours, expected, rtol=1e-4, atol=1e-6)
@@ -190,7 +159,7 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
     policy = tiny_policy("meanflow_unet").double()
     model = policy.diffusion
     batch = {k: v.double() if v.is_floating_point() else v for k, v in fork_batch(4).items()}
-    global_cond = model._prepare_global_conditioning(batch)
+    global_cond = model.encode_observations(batch)
     g = torch.Generator().manual_seed(0)
     z, v = (
         torch.randn(4, 8, 2, generator=g, dtype=torch.float64),
@@ -214,6 +183,7 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("flow_unet", {"num_inference_steps": 0}, "num_inference_steps must be >= 1"),
         ("meanflow_unet", {"num_inference_steps": 0}, "num_inference_steps must be >= 1"),
         ("flow_unet", {"time_distribution": "beta"}, "Unknown time_distribution"),
+        ("shortcut_unet", {"logit_normal_std": 0.0}, "logit_normal_std must be > 0"),
         ("regression_unet", {"horizon": 10}, "horizon should be an integer multiple"),
         ("meanflow_unet", {"equal_time_fraction": 1.5}, "equal_time_fraction"),
         ("shortcut_unet", {"num_inference_steps": 10}, "a power of two <= max_steps / 2"),
@@ -294,41 +264,17 @@ def test_a_non_finite_observation_is_refused_with_its_key(policy_type, key):
 
 
 @pytest.mark.parametrize("coupling", ["online_teacher", "fixed_pairs"])
-def test_reflow_student_learns_the_teachers_straight_paths(coupling, tmp_path):
-    teacher = tiny_policy("flow_unet", num_inference_steps=10)
-    train(teacher, 400)
-    if coupling == "online_teacher":
-        teacher.save_pretrained(tmp_path / "teacher")
-        source = {"reflow_teacher_path": str(tmp_path / "teacher"), "reflow_teacher_steps": 10}
-    else:  # 4 pairs for each of the fork's frames, drawn once
-        noise = torch.randn(FORK_FRAMES * 4, HORIZON, 2, generator=torch.Generator().manual_seed(5))
-        with torch.no_grad():
-            action = teacher.diffusion.teacher_actions(fork_batch(len(noise)), noise, 10)
-        table = [x.unflatten(0, (FORK_FRAMES, 4)) for x in (noise, action)]
-        pairs = save_reflow_pairs(*table, {"horizon": HORIZON, "n_obs_steps": N_OBS}, tmp_path / "pairs.safetensors")
-        source = {"reflow_pairs_path": str(pairs)}
-    student = tiny_policy("flow_unet", seed=1, num_inference_steps=1, **source)
-    train(student, 300)
+def test_reflow_student_learns_the_teachers_straight_paths(coupling):
+    """From fresh noise, one student step reproduces the teacher's 10-step ODE map far better than the
+    teacher's own single step does, and so lands nearer the demonstrated branches; the teacher stays out of
+    the student's modules and state."""
+    values, student = CHECKS[f"reflow_{coupling}"].run()
+    CHECKS[f"reflow_{coupling}"].assert_bounds(values)
     assert not any(name.startswith("_reflow") for name, _ in student.named_modules())
     assert all(not k.startswith("_reflow") for k in student.state_dict())
     if coupling == "online_teacher":
         teacher_model = student.diffusion.reflow_teacher()
         assert not teacher_model.training and not any(p.requires_grad for p in teacher_model.parameters())
-    # From fresh noise, one student step reproduces the teacher's 10-step ODE map far better than the
-    # teacher's own single step does, and so lands nearer the demonstrated branches.
-    batch = fork_batch(128)
-    noise = torch.randn(128, HORIZON, 2, generator=torch.Generator().manual_seed(3))
-    with torch.no_grad():
-        target = teacher.diffusion.teacher_actions(batch, noise, 10)
-    teacher.config.num_inference_steps = 1
-    student_one, teacher_one = sample_chunks(student, 128, seed=3), sample_chunks(teacher, 128, seed=3)
-    err_student = (student_one - target).pow(2).mean(dim=(1, 2)).sqrt().median()
-    err_teacher = (teacher_one - target).pow(2).mean(dim=(1, 2)).sqrt().median()
-    print(
-        f"median RMS to the teacher's 10-step map: student 1 step {err_student:.3f}, teacher 1 step {err_teacher:.3f}"
-    )
-    assert err_student < 0.35 * err_teacher
-    assert float(branch_distances(student_one)[0].mean()) < 0.6 * float(branch_distances(teacher_one)[0].mean())
 
 
 def test_reflow_pairs_are_read_by_frame_index(tmp_path):
@@ -348,7 +294,7 @@ def test_reflow_pairs_are_read_by_frame_index(tmp_path):
 
 
 def test_an_interrupted_reflow_pairs_write_leaves_no_table(tmp_path, monkeypatch):
-    from lerobot_flowpolicies.flow_unet import reflow_pairs
+    from lerobot_flowpolicies.common import reflow_pairs
 
     def interrupted(tensors, path, metadata):
         Path(path).write_bytes(b"half a table")
@@ -360,10 +306,30 @@ def test_an_interrupted_reflow_pairs_write_leaves_no_table(tmp_path, monkeypatch
     assert not (tmp_path / "p.safetensors").exists()
 
 
-def test_every_policy_type_is_a_lerobot_diffusion_policy_with_our_model():
-    for policy_type in POLICY_TYPES:
+def test_every_registered_type_is_a_lerobot_diffusion_policy_with_our_model_and_card():
+    for policy_type, entry in POLICY_TYPES.items():
         cls = get_policy_class(policy_type)
-        assert issubclass(cls, UnetChunkPolicy) and cls.name == policy_type
+        assert issubclass(cls, UnetChunkPolicy) and cls.name == policy_type and cls.config_class is entry.config_class
+        assert entry.description in make_model_card(tiny_config(policy_type), "user/data").text
+
+
+@pytest.mark.parametrize("policy_type", [t for t in POLICY_TYPES if t != "regression_unet"])
+def test_training_times_follow_the_configured_law(policy_type):
+    """time_distribution=logit_normal with its mean and std reaches every type that samples times."""
+    one_bootstrap_row = {"bootstrap_fraction": 1 / 64} if policy_type == "shortcut_unet" else {}  # 63 rows from the law
+    law = {"time_distribution": "logit_normal", "logit_normal_mean": 2.0, "logit_normal_std": 0.1}
+    policy = tiny_policy(policy_type, **law, **one_bootstrap_row)
+    model, times = policy.diffusion, []
+    if hasattr(model, "velocity"):
+        network = model.velocity
+        model.velocity = lambda x, t, cond: times.append(t) or network(x, t, cond)
+    else:
+        network = model.average_velocity
+        model.average_velocity = lambda z, t, t_end, cond: times.append(t) or network(z, t, t_end, cond)
+    torch.manual_seed(0)
+    model.compute_loss(fork_batch(64))
+    t = times[-1][-32:]  # rows drawn from the law in every type (MeanFlow's t is the smaller of two draws)
+    assert bool(((t > torch.sigmoid(torch.tensor(1.5))) & (t < torch.sigmoid(torch.tensor(2.5)))).all()), t
 
 
 def test_padded_actions_are_left_out_of_the_loss_when_asked():

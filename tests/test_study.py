@@ -258,3 +258,18 @@ def test_the_seed_table_gives_each_seeds_final_100_episode_result_and_their_spre
     rows = report.seed_table(finals)
     assert rows[2] == "| diffusion_ddpm100 | 40, 0.900 | 50, 0.900 |  | 2 | 45.0 ± 7.1 |"
     assert rows[3] == "| flow_unet_k10 | 60, 0.900 |  |  | 1 |  |"
+
+
+def test_the_exporter_refuses_a_checkpoint_whose_losses_differ_and_names_both_machines(tmp_path):
+    export = load_script("export_checkpoint")
+    line = "step:{} smpl:1 ep:1 epch:0.01 loss:{} grdn:1.0 lr:1.0e-04 updt_s:0.100 data_s:0.001"
+    committed = {"segments": [{"machine": "CPU A, 2 CPU cores, no GPU"}], "train_log": [{"loss": 0.5}, {"loss": 0.25}]}
+    (tmp_path / "train_run.json").write_text(json.dumps(committed))
+    (tmp_path / "run.log").write_text(f"{line.format(200, 0.5)}\n{line.format(400, 0.25)}\n")
+    export.check_logged_losses(tmp_path / "train_run.json", tmp_path / "run.log")  # equal: accepted
+    (tmp_path / "run.log").write_text(f"{line.format(200, 0.5)}\n{line.format(400, 0.251)}\n")
+    with pytest.raises(
+        SystemExit, match=r"logged loss 1 is 0.251, the committed run's 0.25 \(committed run trained on: CPU A"
+    ) as e:
+        export.check_logged_losses(tmp_path / "train_run.json", tmp_path / "run.log")
+    assert "this machine: " in str(e.value) and "another CPU model" in str(e.value)

@@ -67,12 +67,19 @@ class UnetPolicyConfig(DiffusionConfig):
 
 @dataclass
 class GenerativeUnetConfig(UnetPolicyConfig):
-    """What the sampling policies (flow, MeanFlow) add: a required number of sampling steps (= NFE per
-    chunk, changeable at eval time with `--policy.num_inference_steps=K`), the training-time law, and the
-    sampling temperature: the prior noise is N(0, temperature^2 I) at inference (training always draws
-    N(0, I)); 1 samples the learned distribution, 0 maps the zero chunk deterministically."""
+    """What the sampling policies add: a required number of sampling steps (= NFE per chunk, changeable at
+    eval time with `--policy.num_inference_steps=K`), the law of the training times, and the sampling
+    temperature: the prior noise is N(0, temperature^2 I) at inference (training always draws N(0, I)); 1
+    samples the learned distribution, 0 maps the zero chunk deterministically.
+
+    Args:
+        time_distribution: one of `flows.TIME_DISTRIBUTIONS`; `logit_normal` is sigmoid(mean + std * N(0, 1))
+            with `logit_normal_mean` and `logit_normal_std`.
+    """
 
     time_distribution: str = "uniform"
+    logit_normal_mean: float = 0.0
+    logit_normal_std: float = 1.0
     sampling_temperature: float = 1.0
 
     def __post_init__(self):
@@ -85,3 +92,14 @@ class GenerativeUnetConfig(UnetPolicyConfig):
             raise PolicyConfigError(
                 f"Unknown time_distribution {self.time_distribution!r}; choose one of {TIME_DISTRIBUTIONS}"
             )
+        if self.logit_normal_std <= 0:
+            raise PolicyConfigError(f"logit_normal_std must be > 0, got {self.logit_normal_std}")
+
+    @property
+    def time_law(self) -> dict:
+        """The training times' law, as `flows.sample_time` and `flows.sample_meanflow_times` take it."""
+        return {
+            "distribution": self.time_distribution,
+            "logit_normal_mean": self.logit_normal_mean,
+            "logit_normal_std": self.logit_normal_std,
+        }

@@ -15,25 +15,9 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 
-PLUGIN_DISTRIBUTION = "lerobot_policy_flowpolicies"
+from lerobot_flowpolicies.registry import POLICY_TYPES
 
-DESCRIPTIONS = {
-    "regression_unet": "Deterministic regression of the action chunk (mean squared error): one UNet call per chunk.",
-    "flow_unet": (
-        "Flow matching (Lipman et al. 2023; Liu et al. 2023): the UNet is a velocity field, and an action chunk is "
-        "its Euler solution from Gaussian noise in K steps, K UNet calls per chunk "
-        "(`--policy.num_inference_steps=K` at evaluation time)."
-    ),
-    "meanflow_unet": (
-        "MeanFlow (Geng et al. 2025): the UNet predicts the average velocity over a time interval, so one UNet "
-        "call turns noise into an action chunk."
-    ),
-    "shortcut_unet": (
-        "A shortcut model (Frans et al. 2025): the UNet is told its step size and trained so that one step of "
-        "size 2d equals two of size d, so one UNet call turns noise into an action chunk "
-        "(or K = 2, 4, ... calls with `--policy.num_inference_steps=K`)."
-    ),
-}
+PLUGIN_DISTRIBUTION = "lerobot_policy_flowpolicies"
 
 
 def dataset_card_fields(meta: LeRobotDatasetMetadata) -> dict:
@@ -82,7 +66,9 @@ def make_model_card(
         card_data,
         template_str=files(__package__).joinpath("model_card_template.md").read_text(encoding="utf-8"),
         policy_type=policy_type,
-        description=DESCRIPTIONS.get(policy_type, f"A `{policy_type}` policy."),
+        description=POLICY_TYPES[policy_type].description
+        if policy_type in POLICY_TYPES
+        else f"A `{policy_type}` policy.",
         distribution=PLUGIN_DISTRIBUTION,
         repo_id=repo_id or getattr(config, "repo_id", None) or "<hf_user>/<policy_repo_id>",
         eval_flags=eval_flags,

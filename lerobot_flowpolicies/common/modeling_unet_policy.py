@@ -1,11 +1,22 @@
-"""LeRobot's diffusion policy with the generative head left open.
+"""LeRobot's diffusion policy with the generative head left open: the one place the plugin touches LeRobot's
+internals.
 
-`UnetChunkModel` subclasses LeRobot's `DiffusionModel`: it keeps its observation encoder
-(`_prepare_global_conditioning`), its `DiffusionConditionalUnet1d` and `generate_actions` (which cuts
-the `n_action_steps` chunk), and a subclass replaces `compute_loss` and `conditional_sample`.
-`UnetChunkPolicy` subclasses LeRobot's `DiffusionPolicy`, so observation queues, action chunking and
-`select_action` are LeRobot's own; the model stays under the attribute `diffusion` because those
-methods call it there.
+`UnetChunkModel` subclasses LeRobot's `DiffusionModel`: it keeps its observation encoder (exposed as
+`encode_observations`), its `DiffusionConditionalUnet1d` and `generate_actions` (which cuts the `n_action_steps`
+chunk), and a subclass replaces `compute_loss` and `conditional_sample`. `UnetChunkPolicy` subclasses LeRobot's
+`DiffusionPolicy`, so observation queues, action chunking and `select_action` are LeRobot's own; the model stays
+under the attribute `diffusion` because those methods call it there.
+
+The LeRobot names this depends on, for an upgrade to check (lerobot.policies.diffusion):
+- `DiffusionConfig`: its fields and `__post_init__` (`common.configuration_unet_policy`);
+- `DiffusionModel.__init__` (builds `unet`, the encoder and a noise scheduler we do not use),
+  `_prepare_global_conditioning`, `generate_actions`, `conditional_sample`'s signature, `compute_loss`;
+- `DiffusionConditionalUnet1d.forward(x, timestep, global_cond)` and its `diffusion_step_encoder`
+  (`common.modeling_average_velocity_unet` replaces it);
+- `DiffusionPolicy.select_action`, `predict_action_chunk`, `reset`, `forward` and its `_queues`;
+  `UnetChunkPolicy.__init__` calls `PreTrainedPolicy.__init__` and not `DiffusionPolicy.__init__`, which would
+  build a second, unused `DiffusionModel` (and draw its initial weights from the same random stream);
+- `make_diffusion_pre_post_processors` (each type's `processor_*`).
 """
 
 from pathlib import Path
@@ -23,6 +34,7 @@ from torch import Tensor
 
 from lerobot_flowpolicies.common.configuration_unet_policy import UnetPolicyConfig
 from lerobot_flowpolicies.common.model_card import dataset_card_fields, make_model_card
+from lerobot_flowpolicies.common.nfe import UnetCallCounter
 
 
 def check_finite_observations(batch: dict[str, Tensor]) -> None:
@@ -33,19 +45,20 @@ def check_finite_observations(batch: dict[str, Tensor]) -> None:
 
 
 class UnetChunkModel(DiffusionModel):
-    """Observation encoder + UNet from LeRobot; counts UNet calls per generated chunk in `last_nfe`."""
+    """Observation encoder + UNet from LeRobot; counts the UNet calls of each generated chunk (`unet_calls`)."""
 
     def __init__(self, config: UnetPolicyConfig):
         super().__init__(config)
-        self.last_nfe = 0
-        self.unet.register_forward_hook(self._count_unet_call)
-
-    def _count_unet_call(self, module, args, output) -> None:
-        self.last_nfe += 1
+        self.unet_calls = UnetCallCounter(self.unet)
 
     def generate_actions(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
-        self.last_nfe = 0
+        self.unet_calls.reset()
         return super().generate_actions(batch, noise=noise)
+
+    def encode_observations(self, batch: dict[str, Tensor]) -> Tensor:
+        """The batch's (B, n_obs_steps, ...) observations -> (B, global_cond_dim), the UNet's condition: LeRobot's
+        encoder (agent state, keypoints, ResNet18 image features), unchanged."""
+        return self._prepare_global_conditioning(batch)
 
     def unet_time(self, t: Tensor) -> Tensor:
         """(B,) continuous time in [0, 1] -> the UNet's timestep input."""
@@ -139,7 +152,7 @@ class UnetChunkPolicy(DiffusionPolicy):
     @property
     def nfe_per_chunk(self) -> int:
         """UNet calls made for the last action chunk."""
-        return self.diffusion.last_nfe
+        return self.diffusion.unet_calls.calls
 
     @classmethod
     def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config: PreTrainedConfig | None = None, **kwargs):

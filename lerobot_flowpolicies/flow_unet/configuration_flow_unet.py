@@ -14,7 +14,8 @@ class FlowUnetConfig(GenerativeUnetConfig):
     Args:
         num_inference_steps: Euler steps K per action chunk (= NFE); change it at eval time with
             `--policy.num_inference_steps=1`.
-        time_distribution: how training times t are drawn, one of `flows.TIME_DISTRIBUTIONS`.
+        time_distribution, logit_normal_mean, logit_normal_std: how training times t are drawn
+            (`GenerativeUnetConfig`).
         coupling: `independent` pairs each action chunk with fresh noise. `minibatch_ot` re-orders the
             batch's noise by POT's exact plan between noise and action chunks. Each chunk keeps its own
             observation, so the plan is computed across observations: the noise a chunk gets then depends

@@ -18,8 +18,8 @@ from lerobot.policies.factory import make_pre_post_processors
 from lerobot.utils.constants import OBS_IMAGES
 from tqdm import tqdm
 
+from lerobot_flowpolicies.common.reflow_pairs import pairs_metadata, save_reflow_pairs
 from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
-from lerobot_flowpolicies.flow_unet.reflow_pairs import pairs_metadata, save_reflow_pairs
 
 
 @torch.no_grad()
@@ -50,7 +50,7 @@ def generate_reflow_pairs(
         batch = preprocessor(batch)
         if config.image_features:
             batch[OBS_IMAGES] = torch.stack([batch[key] for key in config.image_features], dim=-4)
-        cond = teacher.diffusion._prepare_global_conditioning(batch).repeat_interleave(pairs_per_frame, dim=0)
+        cond = teacher.diffusion.encode_observations(batch).repeat_interleave(pairs_per_frame, dim=0)
         x0 = noise[index].flatten(0, 1).to(cond.device)
         action[index] = teacher.diffusion.solve(x0, cond, num_steps).unflatten(0, (-1, pairs_per_frame)).cpu()
     description = {

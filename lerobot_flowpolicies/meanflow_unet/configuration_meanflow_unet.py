@@ -12,11 +12,10 @@ class MeanflowUnetConfig(GenerativeUnetConfig):
 
     Args:
         num_inference_steps: sampling steps (NFE); 1 is the paper's one-step sampler.
-        time_distribution, logit_normal_mean, logit_normal_std: how t and t_end are drawn. The paper's
-            best ImageNet setting is logit-normal(-0.4, 1) with data at time 0, i.e. `logit_normal` with
-            mean +0.4 here (data at time 1). The default is uniform (`GenerativeUnetConfig`), not the
-            paper's logit-normal: on the fork test (tests/test_policies.py) it brings one-step samples onto
-            the branches in fewer training steps.
+        time_distribution, logit_normal_mean, logit_normal_std: how t and t_end are drawn
+            (`GenerativeUnetConfig`). The paper's best ImageNet setting is logit-normal(-0.4, 1) with data at
+            time 0, i.e. `logit_normal` with mean +0.4 here (data at time 1), the default mean; the default
+            law is uniform, not the paper's (report/report.md compares both on Push-T).
         equal_time_fraction: fraction of samples with t_end = t (plain flow matching); the default is the
             paper's best one-step setting, 0.75 (a quarter of the samples with t_end > t).
         adaptive_weight_power: p of the paper's adaptive loss weight stopgrad(1 / (error + 1e-3)^p) on the
@@ -26,7 +25,6 @@ class MeanflowUnetConfig(GenerativeUnetConfig):
 
     num_inference_steps: int | None = 1
     logit_normal_mean: float = 0.4
-    logit_normal_std: float = 1.0
     equal_time_fraction: float = 0.75
     adaptive_weight_power: float = 1.0
 

@@ -20,16 +20,11 @@ class MeanflowUnetModel(AverageVelocityUnetModel):
     config: MeanflowUnetConfig
 
     def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
-        global_cond = self._prepare_global_conditioning(batch)
+        global_cond = self.encode_observations(batch)
         x1 = batch[ACTION]
         x0 = torch.randn_like(x1)
         t, t_end = sample_meanflow_times(
-            x1.shape[0],
-            self.config.equal_time_fraction,
-            self.config.time_distribution,
-            device=x1.device,
-            logit_normal_mean=self.config.logit_normal_mean,
-            logit_normal_std=self.config.logit_normal_std,
+            x1.shape[0], self.config.equal_time_fraction, **self.config.time_law, device=x1.device
         )
         z, v = linear_path(x0, x1, t)
         u, u_target = meanflow_target(self.average_velocity, z, t, t_end, v, condition=global_cond)

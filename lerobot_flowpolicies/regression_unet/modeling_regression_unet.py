@@ -22,7 +22,7 @@ class RegressionUnetModel(UnetChunkModel):
         return self.predict(global_cond)
 
     def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
-        return self.mse(self.predict(self._prepare_global_conditioning(batch)), batch[ACTION], batch)
+        return self.mse(self.predict(self.encode_observations(batch)), batch[ACTION], batch)
 
 
 class RegressionUnetPolicy(UnetChunkPolicy):

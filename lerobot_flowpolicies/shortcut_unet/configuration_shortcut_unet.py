@@ -17,8 +17,8 @@ class ShortcutUnetConfig(GenerativeUnetConfig):
         max_steps: the finest grid of step sizes, 1 / max_steps; the reference code's 128.
         bootstrap_fraction: share of each batch trained on self-consistency targets (two half steps), the
             rest on flow matching; the reference code's 1/8.
-        time_distribution: how the flow-matching samples' times are drawn (`flows.TIME_DISTRIBUTIONS`); the
-            self-consistency samples start on their step size's grid.
+        time_distribution, logit_normal_mean, logit_normal_std: how the flow-matching samples' times are
+            drawn (`GenerativeUnetConfig`); the self-consistency samples start on their step size's grid.
     """
 
     num_inference_steps: int | None = 1

@@ -24,12 +24,12 @@ class ShortcutUnetModel(AverageVelocityUnetModel):
     config: ShortcutUnetConfig
 
     def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
-        global_cond = self._prepare_global_conditioning(batch)
+        global_cond = self.encode_observations(batch)
         x1 = batch[ACTION]
         x0 = torch.randn_like(x1)
         n = round(x1.shape[0] * self.config.bootstrap_fraction)
         t_step, d = sample_shortcut_steps(n, self.config.max_steps, device=x1.device)
-        t = torch.cat([t_step, sample_time(x1.shape[0] - n, self.config.time_distribution, device=x1.device)])
+        t = torch.cat([t_step, sample_time(x1.shape[0] - n, **self.config.time_law, device=x1.device)])
         t_end = torch.cat([t_step + d, t[n:]])
         z, v = linear_path(x0, x1, t)
         target = v.clone()

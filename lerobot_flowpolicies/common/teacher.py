@@ -1,0 +1,45 @@
+"""What a student uses from a trained policy during training, and only then.
+
+A teacher (a trained checkpoint) or a table drawn from one is opened where training first needs it, never when a
+config is parsed, so that a student loads and evaluates on any machine, from the Hub too, without it. It is kept
+out of the student's module tree: not in its parameters, state dict, optimizer or DDP wrapper.
+"""
+
+from collections.abc import Callable
+from pathlib import Path
+
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.policies.pretrained import PreTrainedPolicy
+from torch import nn
+
+# The fields a teacher's config must share with its student's for its actions to be the student's targets.
+TEACHER_MATCHING_FIELDS = ("horizon", "n_obs_steps", "input_features", "output_features", "normalization_mapping")
+
+
+def off_tree[T](module: nn.Module, name: str, make: Callable[[], T]) -> T:
+    """`module`'s attribute `name`, made by `make()` on first use and stored in the instance's `__dict__`, where
+    `nn.Module` never registers it (a module stored there is not a submodule)."""
+    if name not in module.__dict__:
+        module.__dict__[name] = make()
+    return module.__dict__[name]
+
+
+def load_teacher(
+    path: str | Path,
+    policy_class: type[PreTrainedPolicy],
+    student_config: PreTrainedConfig,
+    matching_fields: tuple[str, ...] = TEACHER_MATCHING_FIELDS,
+) -> PreTrainedPolicy:
+    """The `policy_class` checkpoint at `path`, frozen (no gradients) and in eval mode; raises if it is of another
+    type or differs from the student in one of `matching_fields`."""
+    config = PreTrainedConfig.from_pretrained(path)
+    if config.type != policy_class.name:
+        raise TypeError(f"{path} holds a '{config.type}' policy, not a '{policy_class.name}' policy")
+    for name in matching_fields:
+        if getattr(config, name) != getattr(student_config, name):
+            raise ValueError(
+                f"Teacher and student differ in {name}: {getattr(config, name)} vs {getattr(student_config, name)}"
+            )
+    teacher = policy_class.from_pretrained(path, config=config)
+    teacher.requires_grad_(False)
+    return teacher.eval()

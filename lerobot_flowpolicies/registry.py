@@ -1,0 +1,62 @@
+"""The plugin's policy types: one entry each, read by the model card, the tests and the study.
+
+Importing this module registers every type with LeRobot (each configuration class registers itself with
+`PreTrainedConfig.register_subclass`; LeRobot then finds the policy class in the sibling `modeling_*` module and
+its processors in `processor_*` by naming convention). LeRobot imports it at start-up through the plugin's entry
+module `lerobot_policy_flowpolicies`. A new type is its folder plus one entry in `POLICY_TYPES`.
+"""
+
+from dataclasses import dataclass
+
+from lerobot.configs.policies import PreTrainedConfig
+
+from lerobot_flowpolicies.flow_unet.configuration_flow_unet import FlowUnetConfig
+from lerobot_flowpolicies.meanflow_unet.configuration_meanflow_unet import MeanflowUnetConfig
+from lerobot_flowpolicies.regression_unet.configuration_regression_unet import RegressionUnetConfig
+from lerobot_flowpolicies.shortcut_unet.configuration_shortcut_unet import ShortcutUnetConfig
+
+
+@dataclass(frozen=True)
+class PolicyType:
+    """A policy type: its `--policy.type` name, its configuration class and what its model card says it is."""
+
+    name: str
+    config_class: type[PreTrainedConfig]
+    description: str
+
+    def __post_init__(self):
+        registered = PreTrainedConfig.get_choice_class(self.name)
+        if registered is not self.config_class:
+            raise TypeError(f"{self.name!r} is registered to {registered.__name__}, not {self.config_class.__name__}")
+
+
+POLICY_TYPES: dict[str, PolicyType] = {
+    entry.name: entry
+    for entry in (
+        PolicyType(
+            "regression_unet",
+            RegressionUnetConfig,
+            "Deterministic regression of the action chunk (mean squared error): one UNet call per chunk.",
+        ),
+        PolicyType(
+            "flow_unet",
+            FlowUnetConfig,
+            "Flow matching (Lipman et al. 2023; Liu et al. 2023): the UNet is a velocity field, and an action chunk "
+            "is its Euler solution from Gaussian noise in K steps, K UNet calls per chunk "
+            "(`--policy.num_inference_steps=K` at evaluation time).",
+        ),
+        PolicyType(
+            "meanflow_unet",
+            MeanflowUnetConfig,
+            "MeanFlow (Geng et al. 2025): the UNet predicts the average velocity over a time interval, so one UNet "
+            "call turns noise into an action chunk.",
+        ),
+        PolicyType(
+            "shortcut_unet",
+            ShortcutUnetConfig,
+            "A shortcut model (Frans et al. 2025): the UNet is told its step size and trained so that one step of "
+            "size 2d equals two of size d, so one UNet call turns noise into an action chunk "
+            "(or K = 2, 4, ... calls with `--policy.num_inference_steps=K`).",
+        ),
+    )
+}
