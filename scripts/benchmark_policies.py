@@ -4,43 +4,30 @@
         [--settings SETTING ...] [--output report/results/benchmark_cpu]
 
 All settings use the CPU keypoint config (configs/pusht_keypoints_cpu.json: UNet (64, 128, 256), batch 64)
-on the local Push-T keypoint dataset. Speed does not depend on the weights, so policies are built fresh
-(the reflow pairs table is random). Train step: preprocessor + forward + backward + Adam on a batch
-of real windows (data loading excluded). Latency: `predict_action_chunk` at batch 1, median of `--calls`
-calls. NFE: UNet calls per chunk, counted by a forward hook on the UNet (so LeRobot's diffusion is counted
-the same way). `--settings` measures some settings only (a training seed's repeat is never measured: its
-network and sampler are its run's); compare rows of one output only, since hosts differ between runs.
+on the local Push-T keypoint dataset, measured as `lerobot_flowpolicies.study.benchmark` says (the reflow
+pairs table is random; latency is the median of `--calls` calls). `--settings` measures some settings only (a
+training seed's repeat is never measured: its network and sampler are its run's); compare rows of one output
+only, since hosts differ between runs.
 Writes <output>.json and <output>.md (default report/results/benchmark_cpu.{json,md}).
 """
 
 import argparse
 import json
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import torch
-from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from lerobot.policies.factory import make_policy, make_pre_post_processors
-from torch.utils.data import default_collate
 
 import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
-from lerobot_flowpolicies.common.nfe import UnetCallCounter
 from lerobot_flowpolicies.common.reflow_pairs import save_reflow_pairs
+from lerobot_flowpolicies.study.benchmark import benchmark_setting, policy_config
 from lerobot_flowpolicies.study.machine import describe_machine
-from lerobot_flowpolicies.study.settings import REPEATS, SETTINGS, TRAININGS
+from lerobot_flowpolicies.study.settings import REPEATS, SETTINGS
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = json.loads((REPO / "configs/pusht_keypoints_cpu.json").read_text())
 DEFAULT_OUTPUT = REPO / "report/results/benchmark_cpu"
-
-
-def policy_config(policy_type: str, overrides: dict) -> PreTrainedConfig:
-    fields = {k: v for k, v in CONFIG["policy"].items() if k != "type"}
-    fields["down_dims"] = tuple(fields["down_dims"])
-    return PreTrainedConfig.get_choice_class(policy_type)(**(fields | overrides))
 
 
 def main() -> None:
@@ -55,7 +42,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
 
-    probe = policy_config("flow_unet", {})
+    probe = policy_config(CONFIG, "flow_unet", {})
     fps = 10
     delta = {
         k: [i / fps for i in probe.observation_delta_indices]
@@ -76,49 +63,7 @@ def main() -> None:
 
     rows = []
     for setting in args.settings:
-        run, eval_overrides = SETTINGS[setting]
-        policy_type, train_overrides = TRAININGS[run]
-        overrides = {k: (str(pairs) if v == "{pairs}" else v) for k, v in (train_overrides | eval_overrides).items()}
-        cfg = policy_config(policy_type, overrides)
-        policy = make_policy(cfg, ds_meta=dataset.meta)
-        pre, _ = make_pre_post_processors(cfg, dataset_stats=dataset.meta.stats)
-        calls = UnetCallCounter(policy.diffusion.unet)
-
-        optimizer = cfg.get_optimizer_preset().build(policy.parameters())
-        policy.train()
-        step_times = []
-        for step in range(args.train_steps + 3):
-            batch = pre(default_collate(windows[64 * (step % 4) : 64 * (step % 4 + 1)]))
-            start = time.perf_counter()
-            loss, _ = policy.forward(batch)
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            if step >= 3:
-                step_times.append(time.perf_counter() - start)
-
-        policy.eval()
-        obs = pre(default_collate(windows[:1]))
-        obs = {k: v for k, v in obs.items() if k.startswith("observation.") and not k.endswith("_is_pad")}
-        latencies = []
-        with torch.no_grad():
-            for i in range(args.calls + 5):
-                calls.reset()
-                start = time.perf_counter()
-                policy.predict_action_chunk(obs)
-                if i >= 5:
-                    latencies.append(time.perf_counter() - start)
-        rows.append(
-            {
-                "setting": setting,
-                "policy_type": policy_type,
-                "nfe_per_chunk": calls.calls,
-                "train_step_s": statistics.median(step_times),
-                "train_steps_per_s": 1 / statistics.median(step_times),
-                "chunk_latency_ms_median": 1000 * statistics.median(latencies),
-                "chunk_latency_ms_p90": 1000 * statistics.quantiles(latencies, n=10)[-1],
-            }
-        )
+        rows.append(benchmark_setting(setting, CONFIG, dataset.meta, windows, pairs, args.train_steps, args.calls))
         print(rows[-1], flush=True)
 
     machine = describe_machine(torch_threads=args.threads)

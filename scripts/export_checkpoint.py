@@ -1,6 +1,6 @@
 """Keep a Push-T study checkpoint in the repository, in the Hub layout, with its model card and measured results.
 
-    python scripts/export_checkpoint.py --run flow_unet [--step 20000]
+    python scripts/export_checkpoint.py --run flow_unet [--step 20000] [--in-place]
 
 Copies outputs/pusht_study/<run>/checkpoints/<step>/pretrained_model (config, weights, processors, train
 config: what `save_pretrained` writes) to report/checkpoints/<run>/ and writes its README.md: this plugin's
@@ -8,7 +8,10 @@ model card (`lerobot_flowpolicies.common.model_card`) with the training command 
 report/results/pusht/train_<run>.json and the results of report/results/pusht/<setting>/step_<step>.json
 (and episodes500_step_<step>.json) for every setting of the run. The checkpoint must be the study's own:
 the losses its trainer logged (outputs/pusht_study/<run>.log) must equal the committed ones, or nothing is
-written. Publish the folder with `hf upload <user>/<name> report/checkpoints/<run>`.
+written. The shipped config holds no path of the training machine (`ship_config`) and evaluates as the run's
+`settings.SHIPPED_DEFAULTS` setting; each card row names the flags that give it. `--in-place` rewrites config and
+card of the folder already in report/checkpoints/ (its weights unchanged), where the study's outputs are gone.
+Publish the folder with `hf upload <user>/<name> report/checkpoints/<run>`.
 """
 
 import argparse
@@ -23,17 +26,13 @@ from lerobot.envs.configs import EnvConfig
 import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
 from lerobot_flowpolicies.common.model_card import dataset_card_fields, make_model_card
 from lerobot_flowpolicies.study.machine import describe_machine
-from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint, nfe, policy_flags
+from lerobot_flowpolicies.study.settings import SETTINGS, SHIPPED_DEFAULTS, checkpoint, nfe, policy_flags
 from lerobot_flowpolicies.study.train import parse_train_log
 
 REPO = Path(__file__).resolve().parents[1]
 WORK = REPO / "outputs/pusht_study"
 RESULTS = REPO / "report/results/pusht"
-
-
-def relative(command: str) -> str:
-    """A recorded command with this checkout's absolute paths made relative to the repository."""
-    return command.replace(f"{REPO}/", "")
+TRAINING_ONLY = ("pretrained_path", "reflow_pairs_path", "reflow_teacher_path")  # config fields naming files
 
 
 def check_logged_losses(committed_path: Path, log_path: Path) -> None:
@@ -57,18 +56,31 @@ def check_logged_losses(committed_path: Path, log_path: Path) -> None:
             )
 
 
-def measured_results(run: str, step: int) -> list[dict]:
+def ship_config(folder: Path, defaults: dict) -> None:
+    """Clear the paths that exist only where the checkpoint was trained (`TRAINING_ONLY`, the output folder) from
+    the folder's config.json and train_config.json, and make `defaults` (evaluation-time overrides) the config's."""
+    config = json.loads((folder / "config.json").read_text())
+    config |= {key: None for key in TRAINING_ONLY if key in config} | defaults
+    (folder / "config.json").write_text(json.dumps(config, indent=4) + "\n")
+    train = json.loads((folder / "train_config.json").read_text())
+    train["policy"] |= {key: None for key in TRAINING_ONLY if key in train["policy"]}
+    train |= {"output_dir": None, "checkpoint_path": None}
+    (folder / "train_config.json").write_text(json.dumps(train, indent=4) + "\n")
+
+
+def measured_results(run: str, step: int, trained: dict) -> list[dict]:
     """The committed evaluations (100 episodes, and 500 where run) of every setting of `run` at `step`, with
-    its setting's network calls and `lerobot-eval` flags."""
+    its setting's network calls and the `lerobot-eval` flags that give it from the shipped config (a shipped
+    default the setting does not override is set back to its `trained` value)."""
     rows = []
     for setting, (training_run, overrides) in SETTINGS.items():
         if training_run != run:
             continue
-        flags = " ".join(policy_flags(overrides))
+        flags = " ".join(policy_flags(overrides | {k: v for k, v in trained.items() if k not in overrides}))
         paths = sorted((RESULTS / setting).glob(f"*step_{step:06d}.json"), reverse=True)  # step_ before episodes
         for path in paths:
             result = json.loads(path.read_text())
-            rows.append(result | {"nfe": nfe(setting), "flags": flags, "command": relative(result["command"])})
+            rows.append(result | {"nfe": nfe(setting), "flags": flags})
     return rows
 
 
@@ -76,20 +88,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--run", required=True, help="a training run of the study (lerobot_flowpolicies.study)")
     parser.add_argument("--step", type=int, default=20_000)
+    parser.add_argument("--in-place", action="store_true", help="rewrite the shipped folder's config and card")
     args = parser.parse_args()
-    source = checkpoint(WORK, args.run, args.step)
-    if not source.is_dir():
-        raise SystemExit(f"No checkpoint at {source}: train it with python scripts/pusht_study.py")
-    check_logged_losses(RESULTS / f"train_{args.run}.json", WORK / f"{args.run}.log")
     target = REPO / "report/checkpoints" / args.run
-    shutil.rmtree(target, ignore_errors=True)
-    shutil.copytree(source, target)
-
-    config = PreTrainedConfig.from_pretrained(target)
+    if not args.in_place:
+        source = checkpoint(WORK, args.run, args.step)
+        if not source.is_dir():
+            raise SystemExit(f"No checkpoint at {source}: train it with python scripts/pusht_study.py")
+        check_logged_losses(RESULTS / f"train_{args.run}.json", WORK / f"{args.run}.log")
+        shutil.rmtree(target, ignore_errors=True)
+        shutil.copytree(source, target)
     train_config = json.loads((target / "train_config.json").read_text())
+    shipped, why = SHIPPED_DEFAULTS[args.run]
+    defaults = SETTINGS[shipped][1]
+    trained = {key: train_config["policy"][key] for key in defaults}
+    ship_config(target, defaults)
+    config = PreTrainedConfig.from_pretrained(target)
     train = json.loads((RESULTS / f"train_{args.run}.json").read_text())
     repo_id = train_config["dataset"]["repo_id"]
-    results = measured_results(args.run, args.step)
+    results = measured_results(args.run, args.step, trained)
     revisions = sorted({r["git_revision"][:7] for r in results})
     machines = sorted({r["machine"] for r in results})
     env = train_config["env"]
@@ -99,7 +116,7 @@ def main() -> None:
         repo_id=f"<hf_user>/{args.run}_pusht",
         training={k: train_config[k] for k in ("steps", "batch_size", "seed")},
         dataset=dataset_card_fields(LeRobotDatasetMetadata(repo_id)),
-        training_command=relative(train["segments"][0]["command"]),
+        training_command=train["segments"][0]["command"],
         started_from=(
             f"the `{train['warm_start']['run']}` run's checkpoint at step {train['warm_start']['steps']} (its reflow "
             f"teacher, which also drew the pairs): {train['warm_start']['steps'] + args.step} steps in all"
@@ -115,6 +132,7 @@ def main() -> None:
         )
         if results
         else "",
+        defaults_note=f"The config evaluates as `{shipped}` by default (`{' '.join(policy_flags(defaults))}`): {why}.",
     )
     card.save(target / "README.md")
     size = sum(p.stat().st_size for p in target.iterdir()) / 2**20

@@ -25,14 +25,12 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-import torch
-from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
 import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
 from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env, place_state
 from lerobot_flowpolicies.datasets.pusht_zarr import load_pusht_zarr
+from lerobot_flowpolicies.study.multimodality import sample_chunks, spread
 from lerobot_flowpolicies.study.settings import SETTINGS, checkpoint
 from lerobot_flowpolicies.study.split_states import episode_of, find_split_states, neighbour_chunks
 
@@ -51,23 +49,6 @@ SHOWN = (
 NEIGHBOURS, HORIZON = 16, 8
 
 
-def load(setting: str, step: int):
-    run, overrides = SETTINGS[setting]
-    path = checkpoint(WORK, run, step)
-    cfg = PreTrainedConfig.from_pretrained(path)
-    for key, value in overrides.items():
-        setattr(cfg, key, value)
-    policy = get_policy_class(cfg.type).from_pretrained(path, config=cfg)
-    pre, post = make_pre_post_processors(cfg, pretrained_path=str(path))
-    return policy, pre, post
-
-
-def spread(chunks: np.ndarray) -> float:
-    """RMS distance of the chunks' (n, horizon, 2) last actions to their mean, pixels."""
-    last = chunks[:, -1]
-    return float(((last - last.mean(0)) ** 2).sum(-1).mean() ** 0.5)
-
-
 def draw(ax, frame_image: np.ndarray, chunks: np.ndarray, title: str | None, colour: str) -> None:
     ax.imshow(frame_image, extent=(0, 512, 512, 0))
     for chunk in chunks:
@@ -77,23 +58,6 @@ def draw(ax, frame_image: np.ndarray, chunks: np.ndarray, title: str | None, col
     ax.set_yticks([])
     if title:
         ax.set_title(title, fontsize=8)
-
-
-def sample_chunks(setting: str, step: int, dataset: LeRobotDataset, frames: list[int], samples: int) -> np.ndarray:
-    """(frames, samples, 8, 2) executed action chunks, pixels, that the setting's checkpoint samples for each
-    frame's observation; seeded the same for every setting."""
-    policy, pre, post = load(setting, step)
-    torch.manual_seed(0)
-    out = []
-    for frame in frames:
-        item = dataset[frame]
-        batch = {
-            k: item[k][None].expand(samples, *item[k].shape)
-            for k in ("observation.state", "observation.environment_state")
-        }
-        with torch.no_grad():
-            out.append(post(policy.predict_action_chunk(pre(batch))).numpy())
-    return np.stack(out)
 
 
 def main() -> None:
@@ -144,7 +108,8 @@ def main() -> None:
         axes[row, 0].set_ylabel(f"frame {frame} (episode {episode_of(episode_ends, frame)})", fontsize=8)
     for col, setting in enumerate(shown, start=1):
         if setting in trained:
-            saved[setting] = sample_chunks(setting, args.step, dataset, frames, args.samples)
+            run, overrides = SETTINGS[setting]
+            saved[setting] = sample_chunks(checkpoint(WORK, run, args.step), overrides, dataset, frames, args.samples)
         spreads[setting] = {}
         for row, frame in enumerate(frames):
             chunks = saved[setting][row]

@@ -1,3 +1,4 @@
+import importlib.util
 import os
 from pathlib import Path
 
@@ -17,6 +18,14 @@ REPO = Path(__file__).resolve().parents[1]
 PUSHT_ZARR = Path(os.environ.get("PUSHT_ZARR", REPO.parent / "shared/data/pusht/pusht_cchi_v7_replay.zarr"))
 TINY_REPO_ID = "flowpolicies/pusht_tiny"
 TINY_IMAGES_REPO_ID = "flowpolicies/pusht_images_tiny"
+
+
+def load_script(name: str):
+    """scripts/<name>.py as a module."""
+    spec = importlib.util.spec_from_file_location(name, REPO / f"scripts/{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def pytest_report_header(config) -> str:

@@ -144,7 +144,7 @@ CHECKS = {
     check.name: check
     for check in (
         Check("fork_flow_unet", measure_fork_samples, {"policy_type": "flow_unet", "steps": 400}, FORK_BOUNDS),
-        Check(  # at 2e-3, MeanFlow's share near a branch fell and rose again between 400 and 800 steps
+        Check(  # half the others' learning rate: MeanFlow fits the fork more steadily there
             "fork_meanflow_unet",
             measure_fork_samples,
             {"policy_type": "meanflow_unet", "steps": 400, "lr": 1e-3},

@@ -11,6 +11,7 @@ from conftest import REPO, TINY_REPO_ID, tiny_train_args
 from safetensors import safe_open
 
 from lerobot_flowpolicies.registry import POLICY_TYPES
+from lerobot_flowpolicies.study.evaluation import lerobot_eval_command, read_eval_result
 
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "SDL_VIDEODRIVER": "dummy", "OMP_NUM_THREADS": "2"}
@@ -43,19 +44,11 @@ def train_tiny(policy_type: str, root: Path, out: Path, *extra: str, images: boo
 
 
 def eval_one_episode(checkpoint: Path, out: Path, *extra: str, obs_type: str = "environment_state_agent_pos") -> dict:
-    run(
-        str(BIN / "lerobot-eval"),
-        f"--policy.path={checkpoint}",
-        "--env.type=pusht",
-        f"--env.obs_type={obs_type}",
-        "--env.episode_length=16",
-        "--eval.n_episodes=1",
-        "--eval.batch_size=1",
-        "--eval.use_async_envs=false",
-        f"--output_dir={out}",
-        *extra,
+    cmd = lerobot_eval_command(
+        BIN / "lerobot-eval", checkpoint, out, 1, flags=extra, obs_type=obs_type, episode_length=16
     )
-    return json.loads((out / "eval_info.json").read_text())["overall"]
+    run(*cmd)
+    return read_eval_result(out)
 
 
 # evaluation flags that keep the one-episode check fast; every other registered type evaluates as configured
@@ -86,6 +79,24 @@ def test_the_image_path_trains_and_evaluates_from_pixels(policy_type, tiny_pusht
     flags = ("--policy.num_inference_steps=2",) if policy_type in ("diffusion", "flow_unet") else ()
     overall = eval_one_episode(checkpoint, tmp_path / "eval", *flags, obs_type="pixels_agent_pos")
     assert overall["n_episodes"] == 1 and 0.0 <= overall["avg_max_reward"] <= 1.0
+    if policy_type == "flow_unet":  # on the keypoint env, the error names what is missing and the env that has it
+        assert_wrong_env_names_the_fix(
+            checkpoint, tmp_path / "wrong", "environment_state_agent_pos", "pixels_agent_pos"
+        )
+
+
+def assert_wrong_env_names_the_fix(checkpoint: Path, out: Path, wrong: str, right: str) -> None:
+    cmd = lerobot_eval_command(BIN / "lerobot-eval", checkpoint, out, 1, obs_type=wrong, episode_length=4)
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=300, cwd=REPO)
+    assert proc.returncode != 0
+    error = next(line for line in proc.stderr.splitlines() if "MissingObservationError: " in line)
+    assert error.endswith(f"on Push-T, evaluate it with --env.obs_type={right}"), error
+    assert "KeyError: 'observation" not in proc.stderr  # not LeRobot's own KeyError from inside its code
+
+
+def test_a_keypoint_policy_on_the_pixel_env_names_the_observations_it_needs(tmp_path):
+    shipped = REPO / "report/checkpoints/flow_unet"
+    assert_wrong_env_names_the_fix(shipped, tmp_path, "pixels_agent_pos", "environment_state_agent_pos")
 
 
 @pytest.mark.parametrize("policy_type", ["regression_unet", "flow_unet", "meanflow_unet"])

@@ -1,10 +1,16 @@
 """The shipped checkpoints load and act as when they were exported (tests/shipped_actions.py)."""
 
+import json
+import re
+
 import pytest
 import torch
+from conftest import load_script
+from lerobot.configs.policies import PreTrainedConfig
+from policy_helpers import tiny_policy
 from safetensors import safe_open
 from safetensors.torch import load_file
-from shipped_actions import CHECKPOINTS, RECORD, shipped_actions
+from shipped_actions import CHECKPOINTS, RECORD, REPO, shipped_actions
 
 from lerobot_flowpolicies.study.machine import cpu_model
 
@@ -32,3 +38,23 @@ def test_a_shipped_checkpoint_gives_its_recorded_actions(checkpoint):
         torch.testing.assert_close(
             actions, RECORDED[checkpoint.name], rtol=0, atol=1e-2, msg=lambda m: f"{m} ({machine})"
         )
+
+
+def test_no_file_under_report_names_a_path_of_the_machine_it_was_made_on():
+    absolute = re.compile(r"(?<![\w.~-])/(?:work|root|home|tmp|Users|mnt|opt|var|srv)/")
+    texts = [p for p in (REPO / "report").rglob("*") if p.is_file() and p.suffix in {".json", ".md"}]
+    assert len(texts) > 100
+    assert [str(p.relative_to(REPO)) for p in texts if absolute.search(p.read_text())] == []
+
+
+def test_the_exporter_clears_training_only_paths_and_sets_the_shipped_defaults(tmp_path):
+    export = load_script("export_checkpoint")
+    policy = tiny_policy("flow_unet", pretrained_path=str(tmp_path / "teacher"), reflow_pairs_path="/data/pairs")
+    policy.save_pretrained(tmp_path)
+    train = {"policy": json.loads((tmp_path / "config.json").read_text()), "output_dir": str(tmp_path / "out")}
+    (tmp_path / "train_config.json").write_text(json.dumps(train | {"checkpoint_path": None}))
+    export.ship_config(tmp_path, {"sampling_temperature": 0.5})
+    for name in ("config.json", "train_config.json"):
+        assert str(tmp_path) not in (tmp_path / name).read_text() and "/data/pairs" not in (tmp_path / name).read_text()
+    loaded = PreTrainedConfig.from_pretrained(tmp_path)
+    assert loaded.sampling_temperature == 0.5 and loaded.reflow_pairs_path is None and loaded.pretrained_path is None

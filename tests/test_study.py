@@ -1,4 +1,3 @@
-import importlib.util
 import json
 import signal
 import sys
@@ -8,11 +7,14 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import load_script
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from policy_helpers import tiny_config
 
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
+from lerobot_flowpolicies.study.runner import Study, settings_of
 from lerobot_flowpolicies.study.settings import LARGE_EVAL, SETTINGS, run_steps
+from lerobot_flowpolicies.study.tables import large_eval_table, plot_nfe, seed_table
 from lerobot_flowpolicies.study.train import log_counts_in_full, parse_train_log
 
 
@@ -109,33 +111,21 @@ sys.exit(code)
 """
 
 
-def load_script(name: str):
-    """scripts/<name>.py as a module."""
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).parents[1] / f"scripts/{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture
-def pusht_study(tmp_path, monkeypatch):
-    """scripts/pusht_study.py as a module, its work folder in tmp_path, polling every 10 ms."""
-    study = load_script("pusht_study")
-    monkeypatch.setattr(study, "WORK", tmp_path)
-    monkeypatch.setattr(study, "PAUSE", tmp_path / "PAUSE")
-    monkeypatch.setattr(study, "POLL_S", 0.01)
-    monkeypatch.setattr(study, "PAUSE_POLL_S", 0.01)
-    return study
+def pusht_study(tmp_path):
+    """The study of this repository with its work folder, results and GIFs in tmp_path, polling every 10 ms."""
+    repo = Path(__file__).parents[1]
+    return Study(repo, tmp_path, tmp_path / "results", tmp_path / "gifs", poll_s=0.01, pause_poll_s=0.01)
 
 
 def train_fake(study, steps: tuple[int, ...], exit_code: int = 0) -> list[tuple[int, int, float]]:
     """Run the fake trainer under the study runner; the segments it yields."""
-    cmd = [sys.executable, "-c", FAKE_TRAINER, str(study.WORK / "run"), ",".join(map(str, steps)), str(exit_code)]
+    cmd = [sys.executable, "-c", FAKE_TRAINER, str(study.work / "run"), ",".join(map(str, steps)), str(exit_code)]
     segments = []
     with study.trainer_process("run", cmd) as trainer:
         for segment in study.saved_checkpoints("run", trainer, 0):
             segments.append(segment)
-            (study.WORK / "run" / f"seen_{segment[1]}").touch()
+            (study.work / "run" / f"seen_{segment[1]}").touch()
     return segments
 
 
@@ -144,8 +134,8 @@ def test_the_study_runner_yields_each_saved_checkpoint_once(pusht_study):
 
 
 def test_the_study_runner_leaves_the_pause_out_of_the_wall_time(pusht_study):
-    pusht_study.PAUSE.touch()
-    threading.Timer(2.0, pusht_study.PAUSE.unlink).start()
+    pusht_study.pause_file.touch()
+    threading.Timer(2.0, pusht_study.pause_file.unlink).start()
     start = time.perf_counter()
     ((_, _, wall),) = train_fake(pusht_study, (100,))
     assert time.perf_counter() - start > 2.0  # it waited for the PAUSE file to go
@@ -166,14 +156,14 @@ def test_a_warm_started_reflow_run_fine_tunes_its_teachers_checkpoint_for_the_re
     assert run_steps("flow_unet_reflow", 20_000, {"rows": []}) == 20_000
     pusht_study.reflow_pairs("flow_unet", 15_000).touch()  # drawn already: the command is built without drawing
     flags = pusht_study.trainer_command("flow_unet_reflow_warm", 5_000, 20_000)
-    teacher = pusht_study.WORK / "flow_unet/checkpoints/015000/pretrained_model"
+    teacher = pusht_study.work / "flow_unet/checkpoints/015000/pretrained_model"
     assert f"--policy.pretrained_path={teacher}" in flags
-    assert f"--policy.reflow_pairs_path={pusht_study.WORK / 'reflow_pairs_flow_unet_015000.safetensors'}" in flags
+    assert f"--policy.reflow_pairs_path={pusht_study.work / 'reflow_pairs_flow_unet_015000.safetensors'}" in flags
     assert {"--steps=5000", "--save_freq=1250", "--policy.num_inference_steps=1", "--seed=1000"} <= set(flags)
     pusht_study.reflow_pairs("flow_unet", 20_000).touch()
     cold = pusht_study.trainer_command("flow_unet_reflow", 20_000, 20_000)
     assert not any(flag.startswith("--policy.pretrained_path") for flag in cold)
-    assert f"--policy.reflow_pairs_path={pusht_study.WORK / 'reflow_pairs_flow_unet_020000.safetensors'}" in cold
+    assert f"--policy.reflow_pairs_path={pusht_study.work / 'reflow_pairs_flow_unet_020000.safetensors'}" in cold
 
 
 def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_seed(pusht_study):
@@ -182,7 +172,7 @@ def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_s
     assert "--policy.type=diffusion" in pusht_study.trainer_command("diffusion_seed1001", 20_000, 20_000)
     pusht_study.reflow_pairs("flow_unet_seed1002", 15_000).touch()
     flags = pusht_study.trainer_command("flow_unet_reflow_warm_seed1002", 5_000, 20_000)
-    teacher = pusht_study.WORK / "flow_unet_seed1002/checkpoints/015000/pretrained_model"
+    teacher = pusht_study.work / "flow_unet_seed1002/checkpoints/015000/pretrained_model"
     assert {"--seed=1002", f"--policy.pretrained_path={teacher}"} <= set(flags)
     assert run_steps("flow_unet_reflow_warm_seed1002", 20_000, {"rows": []}) == 5_000
 
@@ -197,31 +187,27 @@ def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_s
         (["flow_unet_reflow_warm", "flow_unet"], ["flow_unet", "flow_unet_reflow_warm"]),
     ],
 )
-def test_the_runner_trains_a_reflow_runs_teacher_before_it(pusht_study, tmp_path, monkeypatch, policies, expected):
-    monkeypatch.setattr(pusht_study, "RESULTS", tmp_path / "results")
+def test_the_runner_trains_a_reflow_runs_teacher_before_it(pusht_study, policies, expected):
     calls = []
-    monkeypatch.setattr(pusht_study, "train_and_evaluate", lambda run, steps, budget: calls.append((run, steps)))
-    monkeypatch.setattr(sys, "argv", ["pusht_study.py", "--policies", *policies])
-    pusht_study.main()
+    pusht_study.train_and_evaluate = lambda run, steps, budget: calls.append((run, steps))
+    pusht_study.run(policies, 20_000, {"rows": []})
     assert calls == [(run, 5_000 if "warm" in run else 20_000) for run in expected]
 
 
-def test_a_warm_started_run_inherits_the_teachers_recorded_cost_up_to_its_checkpoint(
-    pusht_study, tmp_path, monkeypatch
-):
-    monkeypatch.setattr(pusht_study, "RESULTS", tmp_path)
+def test_a_warm_started_run_inherits_the_teachers_recorded_cost_up_to_its_checkpoint(pusht_study):
+    pusht_study.results.mkdir()
     segments = [{"from_step": a, "to_step": a + 5000, "wall_s": 100.0 + a / 1000} for a in range(0, 20_000, 5000)]
-    (tmp_path / "train_flow_unet.json").write_text(json.dumps({"segments": segments}))
+    (pusht_study.results / "train_flow_unet.json").write_text(json.dumps({"segments": segments}))
     cost = pusht_study.teacher_cost("flow_unet", 15_000)
     assert cost == {"run": "flow_unet", "steps": 15_000, "wall_s": 100.0 + 105.0 + 110.0}
 
 
-def test_large_eval_settings_are_evaluated_on_500_episodes_after_every_100_episode_point(pusht_study, monkeypatch):
+def test_large_eval_settings_are_evaluated_on_500_episodes_after_every_100_episode_point(pusht_study):
     calls = []
-    monkeypatch.setattr(pusht_study, "evaluate", lambda *args, **kwargs: calls.append((*args, kwargs["final"])))
+    pusht_study.evaluate = lambda *args, **kwargs: calls.append((*args, kwargs["final"]))
     pusht_study.evaluate_ready("flow_unet", 20_000)
     large = [(setting, step, n) for setting, step, n, _ in calls if n == 500]
-    assert large == [(s, 20_000, 500) for s in pusht_study.settings_of("flow_unet") if s in LARGE_EVAL]
+    assert large == [(s, 20_000, 500) for s in settings_of("flow_unet") if s in LARGE_EVAL]
     assert all(n == 500 for _, _, n, _ in calls[-len(large) :])
     assert {(step, n) for _, step, n, _ in calls} == {(5_000, 50), (10_000, 50), (20_000, 100), (20_000, 500)}
     assert [final for _, _, n, final in calls if n == 500] == [False] * len(large)  # no GIFs from the re-evaluation
@@ -230,22 +216,18 @@ def test_large_eval_settings_are_evaluated_on_500_episodes_after_every_100_episo
 
 
 def test_the_500_episode_table_pairs_each_setting_with_ddpm100_by_env_seed(tmp_path):
-    report = load_script("pusht_report")
-    report.RESULTS = tmp_path  # no train_<run>.json: nothing inherited
     reference = {"step": 20_000, "n_episodes": 4, "successes": [True, True, False, False], "avg_max_reward": 0.9}
     one_step = {"step": 5_000, "n_episodes": 4, "successes": [True, False, True, True], "avg_max_reward": 0.8}
     reference["training_run"], one_step["training_run"] = "diffusion", "flow_unet_reflow_warm"
-    rows = report.large_eval_table({"diffusion_ddpm100": reference, "flow_unet_reflow_warm_k1": one_step})
+    rows = large_eval_table({"diffusion_ddpm100": reference, "flow_unet_reflow_warm_k1": one_step}, tmp_path)
     assert rows[2] == "| diffusion_ddpm100 | 100 | 20000 | 50.0 (29.8-70.2) | 0.900 | | | | | |"
     # shared seeds 4, both succeed on 1, only the one-step policy on 2, only DDPM-100 on 1: p = 1.0
     assert rows[3] == "| flow_unet_reflow_warm_k1 | 1 | 5000 | 75.0 (47.7-85.3) | 0.800 | 4 | 1 | 2 | 1 | 1.000 |"
-    report.plot_nfe({"diffusion_ddpm100": reference, "flow_unet_reflow_warm_k1": one_step}, tmp_path / "nfe.png")
+    plot_nfe({"diffusion_ddpm100": reference, "flow_unet_reflow_warm_k1": one_step}, tmp_path / "nfe.png")
     assert (tmp_path / "nfe.png").stat().st_size > 0
 
 
 def test_the_seed_table_gives_each_seeds_final_100_episode_result_and_their_spread():
-    report = load_script("pusht_report")
-
     def result(wins: int, n: int = 100) -> dict:
         return {"n_episodes": n, "successes": [True] * wins + [False] * (n - wins), "avg_max_reward": 0.9}
 
@@ -255,7 +237,7 @@ def test_the_seed_table_gives_each_seeds_final_100_episode_result_and_their_spre
         "diffusion_seed1002_ddpm100": result(30, n=50),  # its run's 50-episode point: not final yet
         "flow_unet_k10": result(60),
     }
-    rows = report.seed_table(finals)
+    rows = seed_table(finals)
     assert rows[2] == "| diffusion_ddpm100 | 40, 0.900 | 50, 0.900 |  | 2 | 45.0 ± 7.1 |"
     assert rows[3] == "| flow_unet_k10 | 60, 0.900 |  |  | 1 |  |"
 

@@ -38,6 +38,7 @@ def make_model_card(
     env: EnvConfig | None = None,
     results: list[dict] | None = None,
     results_note: str = "",
+    defaults_note: str = "",
 ) -> ModelCard:
     """The card for a checkpoint of `config`'s type, from `model_card_template.md`.
 
@@ -49,6 +50,7 @@ def make_model_card(
         results: rows with setting, flags (the `--policy.*` flags that evaluate it), nfe, n_episodes,
             env_seeds (first, last), pc_success, avg_max_reward.
         results_note: a line under the results table (how and where they were measured).
+        defaults_note: which evaluated setting the config's inference fields hold, and why.
     """
     policy_type = config.type
     card_data = ModelCardData(
@@ -86,4 +88,5 @@ def make_model_card(
         started_from=started_from,
         results=results,
         results_note=results_note,
+        defaults_note=defaults_note,
     )

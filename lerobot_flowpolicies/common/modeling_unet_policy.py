@@ -44,6 +44,36 @@ def check_finite_observations(batch: dict[str, Tensor]) -> None:
             raise ValueError(f"Observation {key!r} holds non-finite values (NaN or inf); no action is computed from it")
 
 
+# What gym-pusht's observation types give a policy (LeRobot's pusht env), to name the one a policy needs.
+PUSHT_OBS_TYPES = {
+    "environment_state_agent_pos": ("observation.environment_state", "observation.state"),
+    "pixels_agent_pos": ("observation.image", "observation.state"),
+}
+
+
+class MissingObservationError(KeyError):
+    """An observation the policy was trained on is not in the batch; the message says which, and the fix."""
+
+    def __str__(self) -> str:  # KeyError's own would print the message quoted, with its newlines escaped
+        return str(self.args[0])
+
+
+def check_input_features(batch: dict[str, Tensor], config: UnetPolicyConfig) -> None:
+    """Raise `MissingObservationError` naming the observations the policy needs that `batch` lacks, the ones it
+    was trained on, and (for Push-T's features) the `--env.obs_type` that provides them."""
+    missing = [key for key in config.input_features if key not in batch]
+    if not missing:
+        return
+    trained = sorted(config.input_features)
+    given = sorted(key for key in batch if key.startswith(OBS_PREFIX))
+    fix = [f"--env.obs_type={t}" for t, keys in PUSHT_OBS_TYPES.items() if set(trained) <= set(keys)]
+    hint = f"; on Push-T, evaluate it with {fix[0]}" if fix else ""
+    raise MissingObservationError(
+        f"This {config.type} policy was trained on {', '.join(trained)}, but the observation lacks "
+        f"{', '.join(missing)} (it holds {', '.join(given) or 'none'}){hint}"
+    )
+
+
 class UnetChunkModel(DiffusionModel):
     """Observation encoder + UNet from LeRobot; counts the UNet calls of each generated chunk (`unet_calls`)."""
 
@@ -118,12 +148,15 @@ class UnetChunkPolicy(DiffusionPolicy):
         self.reset()
 
     def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
-        """LeRobot's, after checking that the observation is finite: every observation enters the queue here."""
+        """LeRobot's, after checking that the observation is complete and finite: every observation enters the
+        queue here."""
+        check_input_features(batch, self.config)
         check_finite_observations(batch)
         return super().select_action(batch, noise=noise)
 
     def predict_action_chunk(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
-        """LeRobot's, after checking that the observation is finite."""
+        """LeRobot's, after checking that the observation is complete and finite."""
+        check_input_features(batch, self.config)
         check_finite_observations(batch)
         return super().predict_action_chunk(batch, noise=noise)
 

@@ -142,6 +142,21 @@ def reflow_source(run: str, budget: int) -> tuple[str, int]:
     return teacher, round(budget * REFLOW_TEACHER_FRACTION[base_run(run)])
 
 
+# shipped checkpoint's run -> the setting whose evaluation-time overrides its config holds as defaults, chosen on
+# the 100-episode screen (env seeds 100000-100099), and why
+SHIPPED_DEFAULTS: dict[str, tuple[str, str]] = {
+    "flow_unet": (
+        "flow_unet_k10",
+        "K = 10 at temperature 1: the highest average max reward of its settings on the screen; temperature 0.5 "
+        "had more successes there but a lower reward",
+    ),
+    "flow_unet_reflow_warm": (
+        "flow_unet_reflow_warm_k1_temperature0.5",
+        "one call at temperature 0.5: the most successes of its settings on the screen",
+    ),
+}
+
+
 def nfe(setting: str) -> int:
     """Network calls per action chunk of `setting`: its `num_inference_steps`, else 1 (regression)."""
     return SETTINGS[setting][1].get("num_inference_steps", 1)
