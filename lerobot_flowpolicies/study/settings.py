@@ -70,8 +70,8 @@ SETTINGS: dict[str, tuple[str, dict]] = {
 }
 
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
-# 100-episode evaluation and 400 more): diffusion's two samplers, flow at 10 steps, the one-step finalists (the
-# warm-started student at temperatures 1 to 0) and the shortcut model at 2 steps
+# 100-episode evaluation and 400 more): diffusion's two samplers, flow at 1, 2, 4 and 10 steps, the one-step
+# finalists (the warm-started student at temperatures 1 to 0) and the shortcut model at 2 steps
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
 LARGE_EVAL = (
@@ -81,6 +81,8 @@ LARGE_EVAL = (
     "flow_unet_k10_temperature0.5",
     "flow_unet_k1",
     "flow_unet_k1_temperature0.5",
+    "flow_unet_k2",
+    "flow_unet_k4",
     "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_warm_k1_temperature0.5",
     "flow_unet_reflow_warm_k1_temperature0.25",
