@@ -57,14 +57,14 @@ def measure_regression_fork(steps: int, seed: int = 0) -> tuple[dict[str, float]
 
 
 def measure_reflow_student(
-    coupling: str, teacher_steps: int, student_steps: int, seed: int = 0, folder: Path | None = None
+    coupling: str, teacher_steps: int, student_steps: int, seed: int = 0
 ) -> tuple[dict[str, float], object]:
     """Train a 10-step flow teacher on the fork, then a one-step reflow student on its ODE map (`online_teacher`:
     solved at every step; `fixed_pairs`: 4 pairs per frame, drawn once). error_ratio: the student's median RMS
     distance to the teacher's 10-step map from fresh noise, over the teacher's own one-step distance;
     branch_distance_ratio: the same ratio for the mean distance to the nearest branch."""
     with tempfile.TemporaryDirectory() as scratch:
-        folder = Path(folder or scratch)
+        folder = Path(scratch)
         teacher = tiny_policy("flow_unet", seed=seed, num_inference_steps=10)
         train(teacher, teacher_steps, seed=seed)
         if coupling == "online_teacher":
