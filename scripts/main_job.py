@@ -11,11 +11,11 @@ the short run's losses (its log: OUT/train.log).
 import argparse
 import os
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
 from lerobot_flowpolicies.study.evaluation import lerobot_eval_command, read_eval_result
+from lerobot_flowpolicies.study.logged_run import run_logged
 from lerobot_flowpolicies.study.media import video_to_gif
 from lerobot_flowpolicies.study.train import parse_train_log
 
@@ -23,14 +23,6 @@ REPO = Path(__file__).resolve().parents[1]
 POLICY = "report/checkpoints/flow_unet"
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "SDL_VIDEODRIVER": "dummy"}
-
-
-def run_logged(cmd: list[str], log: Path) -> None:
-    """Run `cmd` with its output in `log`; exit with the log's tail if it fails."""
-    with open(log, "w") as f:
-        code = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, env=ENV, cwd=REPO).returncode
-    if code != 0:
-        raise SystemExit(f"{Path(cmd[0]).name} failed (exit {code}):\n{log.read_text()[-3000:]}")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -46,10 +38,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"== lerobot-eval: {POLICY} at K = {k}, {args.episodes} episodes", flush=True)
         out = args.out / f"eval_k{k}"
         flags = [f"--policy.num_inference_steps={k}"]
-        run_logged(
-            lerobot_eval_command(BIN / "lerobot-eval", POLICY, out, args.episodes, flags=flags, seed=100_000),
-            args.out / f"eval_k{k}.log",
-        )
+        cmd = lerobot_eval_command(BIN / "lerobot-eval", POLICY, out, args.episodes, flags=flags, seed=100_000)
+        run_logged(cmd, args.out / f"eval_k{k}.log", REPO, ENV)
         results[k] = read_eval_result(out)
     print(f"== lerobot-train: flow_unet for {args.train_steps} steps", flush=True)
     train_cmd = [
@@ -61,7 +51,7 @@ def main(argv: list[str] | None = None) -> None:
         f"--log_freq={max(1, args.train_steps // 4)}",
         f"--output_dir={args.out / 'train'}",
     ]
-    run_logged(train_cmd, args.out / "train.log")
+    run_logged(train_cmd, args.out / "train.log", REPO, ENV)
 
     for k, result in results.items():
         print(

@@ -14,12 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lerobot.configs.policies import PreTrainedConfig
-from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from safetensors.torch import save_file
 
 import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
 from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env
+from lerobot_flowpolicies.study.evaluation import load_policy
 from lerobot_flowpolicies.study.machine import cpu_model
 
 REPO = Path(__file__).resolve().parents[1]
@@ -33,9 +32,8 @@ ENV_KEYS = {"observation.state": "agent_pos", "observation.environment_state": "
 def shipped_actions(checkpoint: Path) -> torch.Tensor:
     """(BATCH, n_action_steps, action_dim) actions, in the env's units, for the first observations of gym-pusht
     episodes with env seeds 0 .. BATCH - 1 and fixed prior noise, through the checkpoint's own processors."""
-    config = PreTrainedConfig.from_pretrained(checkpoint)
-    policy = get_policy_class(config.type).from_pretrained(checkpoint).eval()
-    preprocess, postprocess = make_pre_post_processors(config, pretrained_path=str(checkpoint))
+    policy, preprocess, postprocess = load_policy(checkpoint)
+    config = policy.config
     env = make_pusht_env()
     first = [env.reset(seed=seed)[0] for seed in range(BATCH)]
     obs = {key: torch.tensor(np.stack([o[name] for o in first]), dtype=torch.float32) for key, name in ENV_KEYS.items()}

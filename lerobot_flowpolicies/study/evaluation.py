@@ -21,8 +21,8 @@ def lerobot_eval_command(
     batch_size: int | None = None,
 ) -> list[str]:
     """`lerobot-eval` of `checkpoint` on Push-T with synchronous envs (LeRobot's async envs crash here), episodes
-    from env seed `seed` on, in batches of `batch_size` (default: all at once); `flags` are the policy's
-    evaluation-time overrides, e.g. `--policy.num_inference_steps=1`."""
+    from env seed `seed` on, in batches of `batch_size` (default: all at once); `flags` are further lerobot-eval
+    flags, e.g. the policy's evaluation-time overrides (`--policy.num_inference_steps=1`)."""
     return [
         str(executable),
         f"--policy.path={checkpoint}",

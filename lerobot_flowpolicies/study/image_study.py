@@ -24,6 +24,7 @@ import torch
 from lerobot_flowpolicies.common.nfe import UnetCallCounter
 from lerobot_flowpolicies.datasets.pusht_zarr import DEFAULT_REPO_ID
 from lerobot_flowpolicies.study.evaluation import lerobot_eval_command, load_policy, read_eval_result
+from lerobot_flowpolicies.study.logged_run import run_logged
 from lerobot_flowpolicies.study.machine import usable_cpu_cores
 from lerobot_flowpolicies.study.settings import SETTINGS, TRAININGS, policy_flags
 from lerobot_flowpolicies.study.train import parse_train_log
@@ -93,15 +94,6 @@ class ImageStudy:
     device: str
     toy: bool = False
 
-    def run_logged(self, cmd: list[str], log: Path) -> float:
-        """Run `cmd` with its output in `log`; its wall time in seconds. Exits with the log's tail if it fails."""
-        start = time.perf_counter()
-        with open(log, "w") as f:
-            code = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, env=ENV, cwd=self.repo).returncode
-        if code != 0:
-            raise SystemExit(f"{cmd[0]} failed (exit {code}):\n{log.read_text()[-3000:]}\nfull log: {log}")
-        return time.perf_counter() - start
-
     def train(self, run: str, name: str, steps: int) -> dict:
         """`lerobot-train` of the study's training `run` on the image config for `steps` steps, saved once at the
         end, as `name` (its output folder and log); its speed and cost."""
@@ -125,7 +117,7 @@ class ImageStudy:
         ]
         print(f"[image study] training {name}: {steps} steps", flush=True)
         log = self.out / f"train_{name}.log"
-        wall = self.run_logged(cmd, log)
+        wall = run_logged(cmd, log, self.repo, ENV)
         logged = parse_train_log(log.read_text())
         step_s = statistics.median(r["update_s"] + r["data_s"] for r in logged[1:] or logged)
         return {
