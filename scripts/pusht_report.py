@@ -3,7 +3,7 @@
     python scripts/pusht_report.py
 
 Writes report/results/pusht_table.md, pusht_paired.md, pusht_500.md and pusht_seeds.md (and the same tables
-into report/report.md, between its markers of the same names), report/figures/
+into report/report.md and report/details.md, wherever their markers of the same names stand), report/figures/
 pusht_learning_curves.png and pusht_nfe.png from whatever results exist. Success rate with the 68% interval
 of its Beta(k + 1, n - k + 1) posterior; average max reward is the Diffusion Policy paper's Push-T score
 (max over the episode of min(1, coverage / 0.95)); NFE from the setting, latency from
@@ -37,6 +37,7 @@ from lerobot_flowpolicies.study.tables import (
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "report/results/pusht"
+DOCS = (REPO / "report/report.md", REPO / "report/details.md")  # each table goes where its markers stand
 
 
 def main() -> None:
@@ -102,7 +103,9 @@ def main() -> None:
     for name, rows in tables.items():
         table = "\n".join(rows) + "\n"
         (REPO / f"report/results/{name}.md").write_text(table)
-        write_block(REPO / "report/report.md", name, table)
+        for doc in DOCS:
+            if f"<!-- {name} -->" in doc.read_text():
+                write_block(doc, name, table)
         print(table)
 
 
