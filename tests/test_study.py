@@ -194,6 +194,20 @@ def test_the_runner_trains_a_reflow_runs_teacher_before_it(pusht_study, policies
     assert calls == [(run, 5_000 if "warm" in run else 20_000) for run in expected]
 
 
+def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where_the_studys_own_is_gone(pusht_study):
+    shipped = pusht_study.repo / "report/checkpoints/flow_unet"  # flow_unet, seed 1000, its final step 20,000
+    assert pusht_study.trained_checkpoint("flow_unet", 20_000) == shipped
+    for teacher, step in [("flow_unet", 15_000), ("flow_unet_seed1001", 20_000)]:  # not what was shipped
+        assert pusht_study.trained_checkpoint(teacher, step) == pusht_study.checkpoint(teacher, step)
+    calls = []
+    pusht_study.train_and_evaluate = lambda run, steps, budget: calls.append(run)
+    pusht_study.run(["flow_unet_reflow"], 20_000, {"rows": []})
+    assert calls == ["flow_unet_reflow"]  # its teacher is not trained again
+    own = pusht_study.checkpoint("flow_unet", 20_000)
+    own.mkdir(parents=True)
+    assert pusht_study.trained_checkpoint("flow_unet", 20_000) == own
+
+
 def test_a_warm_started_run_inherits_the_teachers_recorded_cost_up_to_its_checkpoint(pusht_study):
     pusht_study.results.mkdir()
     segments = [{"from_step": a, "to_step": a + 5000, "wall_s": 100.0 + a / 1000} for a in range(0, 20_000, 5000)]

@@ -12,7 +12,8 @@ settings of `settings.LARGE_EVAL` are evaluated once more at their final checkpo
 its wall time) until it is removed. Recorded commands name paths relative to the repository.
 
 Reflow draws its fixed pairs (`lerobot-flowpolicies-reflow-pairs`, timed as part of its training) from a
-checkpoint of the flow_unet run of its seed (`settings.reflow_source`): where neither exists, that run is
+checkpoint of the flow_unet run of its seed (`settings.reflow_source`; the shipped copy of that run's final
+checkpoint serves where the study's own is gone): where neither pairs nor checkpoint exist, that run is
 trained first. A warm-started reflow run also starts from that checkpoint's weights and trains for the rest of
 the budget; the teacher's training up to that checkpoint is recorded with it.
 """
@@ -119,6 +120,17 @@ class Study:
     def checkpoint(self, run: str, step: int) -> Path:
         return settings.checkpoint(self.work, run, step)
 
+    def trained_checkpoint(self, run: str, step: int) -> Path:
+        """The checkpoint of `run` at `step`: the study's own where it exists, else the exporter's copy of that
+        run's final checkpoint in report/checkpoints/<run> (shipped only once its logged losses equalled the
+        committed run's) when `step` is that run's last."""
+        own = self.checkpoint(run, step)
+        shipped = self.repo / settings.SHIPPED_CHECKPOINTS / run
+        if own.is_dir() or not (shipped / "train_config.json").is_file():
+            return own
+        train = json.loads((shipped / "train_config.json").read_text())
+        return shipped if (train["steps"], train["seed"]) == (step, training_seed(run)) else own
+
     def reflow_pairs(self, teacher: str, step: int) -> Path:
         """The reflow pairs table drawn from the checkpoint of the run `teacher` at `step`."""
         return self.work / f"reflow_pairs_{teacher}_{step:06d}.safetensors"
@@ -171,7 +183,7 @@ class Study:
         pairs_path = self.reflow_pairs(teacher, step)
         cmd = [
             str(self.bin / "lerobot-flowpolicies-reflow-pairs"),
-            f"--teacher={self.checkpoint(teacher, step)}",
+            f"--teacher={self.trained_checkpoint(teacher, step)}",
             f"--repo-id={self.dataset}",
             f"--output={pairs_path}",
         ]
@@ -236,7 +248,7 @@ class Study:
         fill = {}
         if uses_reflow_pairs(run):
             teacher, step = reflow_source(run, budget)
-            fill = {"pairs": self.reflow_pairs(teacher, step), "teacher": self.checkpoint(teacher, step)}
+            fill = {"pairs": self.reflow_pairs(teacher, step), "teacher": self.trained_checkpoint(teacher, step)}
             if not fill["pairs"].exists():
                 self.draw_reflow_pairs(run, teacher, step)
         policy_type, overrides = TRAININGS[run]
@@ -366,7 +378,7 @@ class Study:
                 self.results_missing(run, steps[run])
                 and self.saved_step(run) == 0
                 and not self.reflow_pairs(teacher, step).exists()
-                and not self.checkpoint(teacher, step).is_dir()
+                and not self.trained_checkpoint(teacher, step).is_dir()
             ):
                 teachers.add(teacher)
                 if teacher not in runs or runs.index(teacher) > runs.index(run):
