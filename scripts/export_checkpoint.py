@@ -26,7 +26,14 @@ from lerobot.envs.configs import EnvConfig
 import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
 from lerobot_flowpolicies.common.model_card import dataset_card_fields, make_model_card
 from lerobot_flowpolicies.study.machine import describe_machine
-from lerobot_flowpolicies.study.settings import SETTINGS, SHIPPED_DEFAULTS, checkpoint, nfe, policy_flags
+from lerobot_flowpolicies.study.settings import (
+    SETTINGS,
+    SHIPPED_DEFAULTS,
+    as_trained,
+    checkpoint,
+    nfe,
+    policy_flags,
+)
 from lerobot_flowpolicies.study.train import parse_train_log
 
 REPO = Path(__file__).resolve().parents[1]
@@ -74,15 +81,15 @@ def ship_config(folder: Path, defaults: dict) -> None:
     (folder / "train_config.json").write_text(json.dumps(train, indent=4) + "\n")
 
 
-def measured_results(run: str, step: int, trained: dict) -> list[dict]:
+def measured_results(run: str, step: int, trained_policy: dict) -> list[dict]:
     """The committed evaluations (100 episodes, and 500 where run) of every setting of `run` at `step`, with
-    its setting's network calls and the `lerobot-eval` flags that give it from the shipped config (a shipped
-    default the setting does not override is set back to its `trained` value)."""
+    its setting's network calls and the `lerobot-eval` flags that give it from the shipped config
+    (`settings.as_trained`, from the train config's policy fields `trained_policy`)."""
     rows = []
     for setting, (training_run, overrides) in SETTINGS.items():
         if training_run != run:
             continue
-        flags = " ".join(policy_flags(overrides | {k: v for k, v in trained.items() if k not in overrides}))
+        flags = " ".join(policy_flags(as_trained(run, overrides, trained_policy)))
         paths = sorted((RESULTS / setting).glob(f"*step_{step:06d}.json"), reverse=True)  # step_ before episodes
         for path in paths:
             result = json.loads(path.read_text())
@@ -107,12 +114,11 @@ def main() -> None:
     train_config = json.loads((target / "train_config.json").read_text())
     shipped, why = SHIPPED_DEFAULTS[args.run]
     defaults = SETTINGS[shipped][1]
-    trained = {key: train_config["policy"][key] for key in defaults}
     ship_config(target, defaults)
     config = PreTrainedConfig.from_pretrained(target)
     train = json.loads((RESULTS / f"train_{args.run}.json").read_text())
     repo_id = train_config["dataset"]["repo_id"]
-    results = measured_results(args.run, args.step, trained)
+    results = measured_results(args.run, args.step, train_config["policy"])
     revisions = sorted({r["git_revision"][:7] for r in results})
     machines = sorted({r["machine"] for r in results})
     env = train_config["env"]

@@ -62,9 +62,23 @@ def test_euler_converges_on_a_linear_ode():
     assert err[0] > err[1] > err[2] and err[2] < 2e-3
 
 
-def test_samplers_reject_zero_steps():
+def test_euler_from_a_later_time_steps_over_the_rest_of_the_interval():
+    calls = []
+
+    def velocity(x, t):
+        calls.append(float(t[0]))
+        return torch.ones_like(x) * 2.0
+
+    x = euler(velocity, torch.zeros(3, 2), 2, t_start=0.5)
+    assert calls == [0.5, 0.75]
+    torch.testing.assert_close(x, torch.full((3, 2), 1.0))  # 2.0 over the half interval left
+
+
+def test_samplers_reject_zero_steps_and_a_start_outside_the_interval():
     with pytest.raises(ValueError, match="num_steps"):
         euler(lambda x, t: x, torch.zeros(1, 2), 0)
+    with pytest.raises(ValueError, match="t_start"):
+        euler(lambda x, t: x, torch.zeros(1, 2), 1, t_start=1.0)
 
 
 def test_meanflow_one_step_sample():

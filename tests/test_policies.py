@@ -23,6 +23,7 @@ from lerobot_flowpolicies.common.configuration_unet_policy import PolicyConfigEr
 from lerobot_flowpolicies.common.model_card import make_model_card
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
 from lerobot_flowpolicies.common.reflow_pairs import save_reflow_pairs
+from lerobot_flowpolicies.flow_unet.modeling_flow_unet import remaining_actions
 from lerobot_flowpolicies.flows import euler
 from lerobot_flowpolicies.registry import POLICY_TYPES
 
@@ -103,6 +104,32 @@ def test_the_sampling_temperature_scales_the_prior_noise(policy_type):
         torch.testing.assert_close(cold, policy.diffusion.conditional_sample(4, global_cond=cond, noise=zero))
     with pytest.raises(PolicyConfigError, match="sampling_temperature must be >= 0"):
         tiny_config(policy_type, sampling_temperature=-1.0)
+
+
+def test_a_warm_start_begins_each_chunk_after_the_first_from_the_previous_chunks_remaining_actions():
+    policy = tiny_policy("flow_unet", num_inference_steps=1, warm_start_time=0.25)
+    model, steps = policy.diffusion, policy.config.n_action_steps
+    chunk = torch.arange(HORIZON, dtype=torch.float32)[None, :, None].expand(2, -1, 2)
+    torch.testing.assert_close(remaining_actions(chunk, steps)[0, :, 0], torch.tensor([4.0, 5, 6, 7, 7, 7, 7, 7]))
+    noise = [torch.randn(2, HORIZON, 2) for _ in range(3)]
+    with torch.no_grad():
+        cond = model.encode_observations(fork_batch(2))
+        first = model.conditional_sample(2, global_cond=cond, noise=noise[0])
+        torch.testing.assert_close(first, noise[0] + model.velocity(noise[0], torch.zeros(2), cond))  # from t = 0
+        second = model.conditional_sample(2, global_cond=cond, noise=noise[1])
+        x_t0 = 0.75 * noise[1] + 0.25 * remaining_actions(first, steps)
+        torch.testing.assert_close(second, x_t0 + 0.75 * model.velocity(x_t0, torch.full((2,), 0.25), cond))
+        policy.reset()  # a new episode starts from noise again
+        again = model.conditional_sample(2, global_cond=cond, noise=noise[2])
+        torch.testing.assert_close(again, noise[2] + model.velocity(noise[2], torch.zeros(2), cond))
+        policy.config.warm_start_time = 0.0  # off: every chunk from noise, nothing kept
+        policy.reset()
+        for x0 in noise[:2]:
+            torch.testing.assert_close(
+                model.conditional_sample(2, global_cond=cond, noise=x0),
+                x0 + model.velocity(x0, torch.zeros(2), cond),
+            )
+        assert model.previous_chunk is None
 
 
 def test_meanflow_identity_holds_for_an_analytic_flow():
@@ -202,6 +229,7 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("shortcut_unet", {"bootstrap_fraction": 0.0}, "bootstrap_fraction"),
         ("flow_unet", {"n_action_steps": 12}, "n_action_steps"),
         ("flow_unet", {"reflow_teacher_steps": 0}, "reflow_teacher_steps must be >= 1"),
+        ("flow_unet", {"warm_start_time": 1.0}, r"warm_start_time must be in \[0, 1\)"),
         ("flow_unet", {"reflow_pairs_path": "p", "reflow_teacher_path": "t"}, "Set one of"),
         ("dmd_unet", {"num_inference_steps": 2}, "one UNet call per chunk"),
         ("dmd_unet", {"dmd_time_min": 0.5, "dmd_time_max": 0.5}, "dmd_time_min < dmd_time_max"),

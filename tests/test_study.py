@@ -11,9 +11,10 @@ from conftest import load_script
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from policy_helpers import tiny_config
 
+from lerobot_flowpolicies.study import runner
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
-from lerobot_flowpolicies.study.runner import Study, settings_of
-from lerobot_flowpolicies.study.settings import LARGE_EVAL, SETTINGS, run_steps
+from lerobot_flowpolicies.study.runner import Study, evaluation_points, settings_of, write_result
+from lerobot_flowpolicies.study.settings import FINAL_ONLY, LARGE_EVAL, SETTINGS, run_steps
 from lerobot_flowpolicies.study.tables import gif_row, inherited, large_eval_table, plot_nfe, seed_table
 from lerobot_flowpolicies.study.train import log_counts_in_full, parse_train_log
 
@@ -206,6 +207,36 @@ def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where
     own = pusht_study.checkpoint("flow_unet", 20_000)
     own.mkdir(parents=True)
     assert pusht_study.trained_checkpoint("flow_unet", 20_000) == own
+
+
+def test_a_sampling_setting_added_after_training_is_evaluated_from_the_shipped_checkpoint_as_trained(
+    pusht_study, monkeypatch
+):
+    warm_start = "flow_unet_reflow_warm_k1_temperature0.5_warmstart0.5"
+    assert warm_start in FINAL_ONLY and evaluation_points(warm_start, 5_000) == [(5_000, 100)]
+    for setting in settings_of("flow_unet_reflow_warm"):  # every result of the curve exists
+        for step, n in evaluation_points(setting, 5_000):
+            if setting not in FINAL_ONLY:
+                write_result(pusht_study.result_path(setting, step, n), {})
+    assert pusht_study.results_missing("flow_unet_reflow_warm", 5_000)
+    assert not pusht_study.needs_training("flow_unet_reflow_warm", 5_000)  # the shipped copy is evaluated
+    assert pusht_study.needs_training("flow_unet_reflow", 20_000)  # nothing of it is shipped
+    commands, run = [], runner.subprocess.run
+    monkeypatch.setattr(
+        runner.subprocess,
+        "run",
+        lambda cmd, **kw: commands.append(cmd) if "--env.type=pusht" in cmd else run(cmd, **kw),
+    )
+    outcome = {"successes": [True], "max_rewards": [1.0], "sum_rewards": [9.0], "pc_success": 100.0}
+    monkeypatch.setattr(runner, "read_eval_result", lambda out: outcome | {"avg_max_reward": 1.0, "video_paths": []})
+    pusht_study.result_path("flow_unet_reflow_warm_k1", 5_000, 100).unlink()
+    pusht_study.evaluate("flow_unet_reflow_warm_k1", 5_000, 100, final=False)
+    shipped = pusht_study.repo / "report/checkpoints/flow_unet_reflow_warm"
+    assert f"--policy.path={shipped}" in commands[0]
+    # its config evaluates at temperature 0.5 by default; this setting is the student as trained, at 1
+    assert {"--policy.num_inference_steps=1", "--policy.sampling_temperature=1.0"} <= set(commands[0])
+    recorded = json.loads(pusht_study.result_path("flow_unet_reflow_warm_k1", 5_000, 100).read_text())
+    assert "--policy.path=report/checkpoints/flow_unet_reflow_warm " in recorded["command"]
 
 
 def test_a_warm_started_run_inherits_the_teachers_recorded_cost_up_to_its_checkpoint(pusht_study):

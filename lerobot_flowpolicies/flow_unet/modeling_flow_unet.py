@@ -3,7 +3,8 @@
 Training (Lipman et al. 2023, Alg. 1): x0 ~ N(0, I), x1 = action chunk, a coupling between them (for reflow,
 x1 is the teacher's ODE solution from x0: online, or a pair drawn once, see `reflow_pairs`), t ~ p(t),
 x_t = (1 - t) x0 + t x1, loss ||v(x_t, t | o) - (x1 - x0)||^2.
-Inference (Alg. 2): K Euler steps from x0 ~ N(0, T^2 I), T = `sampling_temperature` (1 by default).
+Inference (Alg. 2): K Euler steps from x0 ~ N(0, T^2 I), T = `sampling_temperature` (1 by default); with
+`warm_start_time` t0 > 0, from (1 - t0) x0 + t0 (the previous chunk's remaining actions) at time t0.
 """
 
 import torch
@@ -17,19 +18,40 @@ from lerobot_flowpolicies.flow_unet.configuration_flow_unet import FlowUnetConfi
 from lerobot_flowpolicies.flows import couple, euler, linear_path, sample_time
 
 
+def remaining_actions(chunk: Tensor, executed: int) -> Tensor:
+    """(B, horizon, action_dim) chunk -> the same shape on the next chunk's times: its actions after the
+    `executed` first ones, moved to the front, the last repeated to fill the horizon."""
+    rest = chunk[:, executed:]
+    return torch.cat([rest, rest[:, -1:].expand(-1, executed, -1)], dim=1)
+
+
 class FlowUnetModel(UnetChunkModel):
+    """`previous_chunk`: the last sampled chunk's remaining actions (`remaining_actions`), kept between calls
+    when `warm_start_time` > 0 and cleared by the policy's `reset`."""
+
     config: FlowUnetConfig
+
+    def __init__(self, config: FlowUnetConfig):
+        super().__init__(config)
+        self.previous_chunk: Tensor | None = None
 
     def velocity(self, x: Tensor, t: Tensor, global_cond: Tensor) -> Tensor:
         """x (B, horizon, action_dim), t (B,), global_cond (B, D) -> velocity (B, horizon, action_dim)."""
         return self.unet(x, self.unet_time(t), global_cond=global_cond)
 
-    def solve(self, x0: Tensor, global_cond: Tensor, num_steps: int) -> Tensor:
-        return euler(lambda x, t: self.velocity(x, t, global_cond), x0, num_steps)
+    def solve(self, x0: Tensor, global_cond: Tensor, num_steps: int, t_start: float = 0.0) -> Tensor:
+        return euler(lambda x, t: self.velocity(x, t, global_cond), x0, num_steps, t_start=t_start)
 
     def conditional_sample(self, batch_size, global_cond=None, generator=None, noise=None) -> Tensor:
         x0 = self.prior_noise(batch_size, generator, noise)
-        return self.solve(x0, global_cond, self.config.num_inference_steps)
+        previous = self.previous_chunk
+        t0 = self.config.warm_start_time if previous is not None and previous.shape == x0.shape else 0.0
+        if t0 > 0:  # not an episode's first chunk
+            x0, _ = linear_path(x0, previous, torch.full((batch_size,), t0, device=x0.device, dtype=x0.dtype))
+        actions = self.solve(x0, global_cond, self.config.num_inference_steps, t_start=t0)
+        if self.config.warm_start_time > 0:
+            self.previous_chunk = remaining_actions(actions, self.config.n_action_steps)
+        return actions
 
     def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
         global_cond = self.encode_observations(batch)
@@ -71,3 +93,8 @@ class FlowUnetPolicy(UnetChunkPolicy):
     config_class = FlowUnetConfig
     name = "flow_unet"
     model_class = FlowUnetModel
+
+    def reset(self):
+        """LeRobot's (observation and action queues), and the warm start's previous chunk: a new episode."""
+        super().reset()
+        self.diffusion.previous_chunk = None

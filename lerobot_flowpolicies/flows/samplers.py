@@ -11,18 +11,23 @@ AverageVelocityFn = Callable[[Tensor, Tensor, Tensor], Tensor]
 """(z_t: (B, ...), t: (B,), t_end: (B,)) -> average velocity over [t, t_end], (B, ...)."""
 
 
-def _time_grid(num_steps: int, like: Tensor) -> Tensor:
+def _time_grid(num_steps: int, like: Tensor, t_start: float = 0.0) -> Tensor:
     if num_steps < 1:
         raise ValueError(f"num_steps must be >= 1, got {num_steps}")
-    return torch.linspace(0.0, 1.0, num_steps + 1, device=like.device, dtype=like.dtype)
+    if not 0.0 <= t_start < 1.0:
+        raise ValueError(f"t_start must be in [0, 1), got {t_start}")
+    return torch.linspace(t_start, 1.0, num_steps + 1, device=like.device, dtype=like.dtype)
 
 
-def euler(velocity: VelocityFn, x0: Tensor, num_steps: int, return_trajectory: bool = False) -> Tensor:
-    """Euler integration of dx/dt = velocity(x, t) from t = 0 to 1 in `num_steps` equal steps.
+def euler(
+    velocity: VelocityFn, x0: Tensor, num_steps: int, return_trajectory: bool = False, t_start: float = 0.0
+) -> Tensor:
+    """Euler integration of dx/dt = velocity(x, t) from t = `t_start` (where the state is x0) to 1 in
+    `num_steps` equal steps.
 
     Returns x1 (B, ...), or the whole trajectory (num_steps + 1, B, ...) if `return_trajectory`.
     """
-    grid = _time_grid(num_steps, x0)
+    grid = _time_grid(num_steps, x0, t_start)
     x, path = x0, [x0]
     for t, t_next in zip(grid[:-1], grid[1:], strict=True):
         x = x + (t_next - t) * velocity(x, t.expand(x.shape[0]))

@@ -35,11 +35,13 @@ from lerobot_flowpolicies.study.evaluation import lerobot_eval_command, read_eva
 from lerobot_flowpolicies.study.machine import describe_machine, git_revision
 from lerobot_flowpolicies.study.media import video_to_gif
 from lerobot_flowpolicies.study.settings import (
+    FINAL_ONLY,
     LARGE_EVAL,
     LARGE_EVAL_EPISODES,
     LARGE_EVAL_PREFIX,
     SETTINGS,
     TRAININGS,
+    as_trained,
     policy_flags,
     reflow_source,
     run_steps,
@@ -68,9 +70,11 @@ def paused(trainer: subprocess.Popen) -> Iterator[None]:
 
 
 def evaluation_points(setting: str, steps: int) -> list[tuple[int, int]]:
-    """(step, n_episodes): 50 episodes at 25% and 50% of the run's steps, 100 at the end, and for a
-    `LARGE_EVAL` setting 500 more at the end."""
+    """(step, n_episodes): 50 episodes at 25% and 50% of the run's steps (not for a `FINAL_ONLY` setting), 100 at
+    the end, and for a `LARGE_EVAL` setting 500 more at the end."""
     large = [(steps, LARGE_EVAL_EPISODES)] if setting in LARGE_EVAL else []
+    if setting in FINAL_ONLY:
+        return [(steps, 100), *large]
     return [(steps // 4, 50), (steps // 2, 50), (steps, 100), *large]
 
 
@@ -225,6 +229,14 @@ class Study:
             for step, n in evaluation_points(setting, steps)
         )
 
+    def needs_training(self, run: str, steps: int) -> bool:
+        """Whether a result of `run` is missing at a step that has no checkpoint to evaluate (`trained_checkpoint`)."""
+        return any(
+            not self.result_path(setting, step, n).exists() and not self.trained_checkpoint(run, step).is_dir()
+            for setting in settings_of(run)
+            for step, n in evaluation_points(setting, steps)
+        )
+
     def evaluate_ready(self, run: str, steps: int) -> None:
         """Evaluate every setting of `run` at each evaluation point whose checkpoint exists and result does not,
         the 100-episode points of all settings before any 500-episode one."""
@@ -312,24 +324,26 @@ class Study:
                     self.evaluate_ready(run, steps)
 
     def train_and_evaluate(self, run: str, steps: int, budget: int) -> None:
-        """Train `run` to `steps` unless its final checkpoint exists, then evaluate whatever is still missing.
-        `budget` is the study's step budget."""
-        if not self.checkpoint(run, steps).is_dir():
+        """Train `run` to `steps` unless its final checkpoint exists or every missing result can be evaluated
+        from a shipped checkpoint, then evaluate whatever is still missing. `budget` is the study's step budget."""
+        if not self.checkpoint(run, steps).is_dir() and self.needs_training(run, steps):
             self.train(run, steps, budget)
         self.evaluate_ready(run, steps)
 
     def evaluate(self, setting: str, step: int, n_episodes: int, final: bool) -> None:
         """Evaluate `setting` at `step` on `n_episodes` from env seed `EVAL_SEED`, unless its result exists or its
-        checkpoint does not; `final`: also keep GIFs of its first two rollouts."""
+        checkpoint (`trained_checkpoint`) does not; `final`: also keep GIFs of its first two rollouts."""
         run, overrides = SETTINGS[setting]
-        path = self.result_path(setting, step, n_episodes)
-        if path.exists() or not self.checkpoint(run, step).is_dir():
+        path, checkpoint = self.result_path(setting, step, n_episodes), self.trained_checkpoint(run, step)
+        if path.exists() or not checkpoint.is_dir():
             return
+        if checkpoint != self.checkpoint(run, step):  # the shipped copy, whose config's defaults are not as trained
+            overrides = as_trained(run, overrides, json.loads((checkpoint / "train_config.json").read_text())["policy"])
         out = self.work / "eval" / setting / f"{step:06d}_{n_episodes}"
         shutil.rmtree(out, ignore_errors=True)
         cmd = lerobot_eval_command(
             self.bin / "lerobot-eval",
-            self.checkpoint(run, step),
+            checkpoint,
             out,
             n_episodes,
             flags=policy_flags(overrides),

@@ -80,7 +80,24 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "shortcut_unet_k1_temperature0.5": ("shortcut_unet", {"num_inference_steps": 1, "sampling_temperature": 0.5}),
     "dmd_unet_k1": ("dmd_unet", {}),
     "dmd_unet_k1_temperature0.5": ("dmd_unet", {"sampling_temperature": 0.5}),
+    # inference-time warm start (flow_unet's warm_start_time t0): each chunk after an episode's first starts at
+    # time t0 from the previous chunk's remaining actions, for the one-call student at its shipped temperature
+    # and for flow_unet at one call
+    **{
+        f"flow_unet_reflow_warm_k1_temperature0.5_warmstart{t}": (
+            "flow_unet_reflow_warm",
+            {"num_inference_steps": 1, "sampling_temperature": 0.5, "warm_start_time": t},
+        )
+        for t in (0.25, 0.5, 0.75)
+    },
+    **{
+        f"flow_unet_k1_warmstart{t}": ("flow_unet", {"num_inference_steps": 1, "warm_start_time": t})
+        for t in (0.25, 0.5, 0.75)
+    },
 }
+# settings that change only how a trained checkpoint samples, added after its training: evaluated at its final
+# checkpoint alone (no learning curve), from the shipped copy where the study's own is gone
+FINAL_ONLY = tuple(setting for setting in SETTINGS if "_warmstart" in setting)
 
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
 # 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
@@ -184,6 +201,14 @@ SHIPPED_DEFAULTS: dict[str, tuple[str, str]] = {
         "one call at temperature 0.5: the most successes of its settings on the screen",
     ),
 }
+
+
+def as_trained(run: str, overrides: dict, trained_policy: dict) -> dict:
+    """`overrides` for `run`'s shipped checkpoint, whose config holds its `SHIPPED_DEFAULTS` setting's overrides
+    as defaults: each of those the setting does not set goes back to its trained value (`trained_policy`: the
+    train config's policy fields)."""
+    defaults = SETTINGS[SHIPPED_DEFAULTS[run][0]][1] if run in SHIPPED_DEFAULTS else {}
+    return overrides | {key: trained_policy[key] for key in defaults if key not in overrides}
 
 
 def nfe(setting: str) -> int:
