@@ -92,7 +92,7 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     },
     **{
         f"flow_unet_k1_warmstart{t}": ("flow_unet", {"num_inference_steps": 1, "warm_start_time": t})
-        for t in (0.25, 0.5, 0.75)
+        for t in (0.25, 0.5, 0.75, 0.9)
     },
 }
 # settings that change only how a trained checkpoint samples, added after its training: evaluated at its final
