@@ -102,7 +102,8 @@ FINAL_ONLY = tuple(setting for setting in SETTINGS if "_warmstart" in setting)
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
 # 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
 # flow at 1, 2, 4 and 10 steps, the one-step finalists (the warm-started student at temperatures 1 to 0, the
-# cold reflow student, MeanFlow), the shortcut model and the distribution-matching student
+# cold reflow student, MeanFlow), the shortcut model, the distribution-matching student and the warm start's
+# best t0 on the 100-episode screen for the student and for flow_unet at one call
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
 LARGE_EVAL = (
@@ -126,6 +127,8 @@ LARGE_EVAL = (
     "meanflow_unet_k1",
     "dmd_unet_k1",
     "dmd_unet_k1_temperature0.5",
+    "flow_unet_reflow_warm_k1_temperature0.5_warmstart0.25",
+    "flow_unet_k1_warmstart0.75",
     "shortcut_unet_k1",
     "shortcut_unet_k1_temperature0.5",
     "shortcut_unet_k2",
