@@ -15,7 +15,15 @@ from lerobot_flowpolicies.study import runner
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
 from lerobot_flowpolicies.study.runner import Study, evaluation_points, settings_of, write_result
 from lerobot_flowpolicies.study.settings import FINAL_ONLY, LARGE_EVAL, SETTINGS, run_steps
-from lerobot_flowpolicies.study.tables import gif_row, inherited, large_eval_table, plot_nfe, seed_table
+from lerobot_flowpolicies.study.tables import (
+    SCREEN_EPISODES,
+    gif_row,
+    held_out_table,
+    inherited,
+    large_eval_table,
+    plot_nfe,
+    seed_table,
+)
 from lerobot_flowpolicies.study.train import log_counts_in_full, parse_train_log
 
 
@@ -190,9 +198,10 @@ def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_s
 )
 def test_the_runner_trains_a_reflow_runs_teacher_before_it(pusht_study, policies, expected):
     calls = []
-    pusht_study.train_and_evaluate = lambda run, steps, budget: calls.append((run, steps))
+    pusht_study.train_and_evaluate = lambda run, steps, budget, as_teacher: calls.append((run, steps, as_teacher))
     pusht_study.run(policies, 20_000, {"rows": []})
-    assert calls == [(run, 5_000 if "warm" in run else 20_000) for run in expected]
+    teachers = {"flow_unet", "flow_unet_seed1001"}  # trained even where their own results all exist
+    assert calls == [(run, 5_000 if "warm" in run else 20_000, run in teachers) for run in expected]
 
 
 def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where_the_studys_own_is_gone(pusht_study):
@@ -201,7 +210,7 @@ def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where
     for teacher, step in [("flow_unet", 15_000), ("flow_unet_seed1001", 20_000)]:  # not what was shipped
         assert pusht_study.trained_checkpoint(teacher, step) == pusht_study.checkpoint(teacher, step)
     calls = []
-    pusht_study.train_and_evaluate = lambda run, steps, budget: calls.append(run)
+    pusht_study.train_and_evaluate = lambda run, steps, budget, as_teacher: calls.append(run)
     pusht_study.run(["flow_unet_reflow"], 20_000, {"rows": []})
     assert calls == ["flow_unet_reflow"]  # its teacher is not trained again
     own = pusht_study.checkpoint("flow_unet", 20_000)
@@ -274,6 +283,29 @@ def test_the_500_episode_table_pairs_each_setting_with_ddpm100_by_env_seed(tmp_p
     )
     plot_nfe({"diffusion_ddpm100": reference, "flow_unet_reflow_warm_k1": one_step}, tmp_path / "nfe.png")
     assert (tmp_path / "nfe.png").stat().st_size > 0
+
+
+def test_a_setting_chosen_on_the_screen_is_compared_on_the_env_seeds_the_screen_did_not_use():
+    def result(screen: bool, rest: list[bool], rewards: list[float]) -> dict:
+        n = SCREEN_EPISODES + len(rest)
+        return {
+            "n_episodes": n,
+            "env_seeds": [100_000, 100_000 + n - 1],
+            "successes": [screen] * SCREEN_EPISODES + rest,
+            "max_rewards": [1.0 if screen else 0.0] * SCREEN_EPISODES + rewards,
+        }
+
+    results = {  # the chosen setting wins every screening episode; on the rest it is level with what it changes
+        "diffusion_ddpm100": result(False, [True, True, True, False], [1.0, 1.0, 1.0, 0.2]),
+        "flow_unet_k1": result(False, [True, False, False, False], [1.0, 0.95, 0.3, 0.6]),
+        "flow_unet_k1_warmstart0.75": result(True, [False, True, False, False], [0.8, 1.0, 0.4, 0.92]),
+    }
+    rows = held_out_table(results)
+    assert rows[2] == "| diffusion_ddpm100 |  | 100100-100103 | 75.0 (47.7-85.3) | 0.800 | 0 | 1 | | | | | | |"
+    assert rows[3] == (
+        "| flow_unet_k1_warmstart0.75 | flow_unet_k1 | 100100-100103 | 25.0 (14.7-52.3) | 0.780 | 1 | 1 "
+        "| 1 | 1 | 1.000 | 0 | 2 | 0.500 |"
+    )
 
 
 def test_the_seed_table_gives_each_seeds_final_100_episode_result_and_their_spread():

@@ -323,10 +323,11 @@ class Study:
                 with paused(trainer):
                     self.evaluate_ready(run, steps)
 
-    def train_and_evaluate(self, run: str, steps: int, budget: int) -> None:
-        """Train `run` to `steps` unless its final checkpoint exists or every missing result can be evaluated
-        from a shipped checkpoint, then evaluate whatever is still missing. `budget` is the study's step budget."""
-        if not self.checkpoint(run, steps).is_dir() and self.needs_training(run, steps):
+    def train_and_evaluate(self, run: str, steps: int, budget: int, as_teacher: bool = False) -> None:
+        """Train `run` to `steps` unless its final checkpoint exists or (but for a reflow run's teacher,
+        `as_teacher`) every missing result can be evaluated from a shipped checkpoint, then evaluate whatever is
+        still missing. `budget` is the study's step budget."""
+        if not self.checkpoint(run, steps).is_dir() and (as_teacher or self.needs_training(run, steps)):
             self.train(run, steps, budget)
         self.evaluate_ready(run, steps)
 
@@ -389,7 +390,7 @@ class Study:
         for run in [run for run in runs if uses_reflow_pairs(run)]:
             teacher, step = reflow_source(run, budget)
             if (
-                self.results_missing(run, steps[run])
+                self.needs_training(run, steps[run])
                 and self.saved_step(run) == 0
                 and not self.reflow_pairs(teacher, step).exists()
                 and not self.trained_checkpoint(teacher, step).is_dir()
@@ -401,4 +402,4 @@ class Study:
                     steps[teacher] = run_steps(teacher, budget, benchmark)
         for run in runs:
             if self.results_missing(run, steps[run]) or run in teachers:
-                self.train_and_evaluate(run, steps[run], budget)
+                self.train_and_evaluate(run, steps[run], budget, as_teacher=run in teachers)

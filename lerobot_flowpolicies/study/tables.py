@@ -84,15 +84,21 @@ def gif_row(setting: str, result: dict) -> str:
     return f"| {setting} | {' | '.join(cells)} |"
 
 
-def paired_cells(result: dict, reference: dict) -> str:
-    """Shared env seeds, both succeed, only `result`, only `reference`, sign test p: as table cells."""
+def sign_test_cells(result: dict, reference: dict) -> str:
+    """Episodes only `result` succeeds on, only `reference` does (on their shared env seeds), and the two-sided
+    exact sign test's p on them: as table cells."""
     n = min(result["n_episodes"], reference["n_episodes"])
     pairs = list(zip(result["successes"][:n], reference["successes"][:n], strict=True))
     only, only_ref = sum(a and not b for a, b in pairs), sum(b and not a for a, b in pairs)
     p = binomtest(only, only + only_ref).pvalue if only + only_ref else 1.0
-    both = sum(a and b for a, b in pairs)
-    p_text = "<0.001" if p < 0.001 else f"{p:.3f}"
-    return f"{n} | {both} | {only} | {only_ref} | {p_text}"
+    return f"{only} | {only_ref} | {'<0.001' if p < 0.001 else f'{p:.3f}'}"
+
+
+def paired_cells(result: dict, reference: dict) -> str:
+    """Shared env seeds, both succeed, only `result`, only `reference`, sign test p: as table cells."""
+    n = min(result["n_episodes"], reference["n_episodes"])
+    both = sum(a and b for a, b in zip(result["successes"][:n], reference["successes"][:n], strict=True))
+    return f"{n} | {both} | {sign_test_cells(result, reference)}"
 
 
 def paired_row(setting: str, result: dict, reference: dict) -> str:
@@ -130,6 +136,51 @@ def large_eval_table(results: dict[str, dict], results_dir: Path) -> list[str]:
             f"| {setting} | {nfe(setting)} | {r['step'] + inherited(results_dir, r['training_run'])['steps']} "
             f"| {rate:.1f} ({lo:.1f}-{hi:.1f}) "
             f"| {r['avg_max_reward']:.3f} | {outcome_cells(r)} | {paired} |"
+        )
+    return rows
+
+
+SCREEN_EPISODES = 100  # the first env seeds of a 500-episode evaluation: the 100-episode screen's
+# settings chosen on the screen -> the setting each changes; both, and DDPM-100, compared on the env seeds the
+# screen did not use
+CHOSEN_ON_SCREEN = {
+    "flow_unet_reflow_warm_k1_temperature0.5": "flow_unet_reflow_warm_k1",
+    "dmd_unet_k1_temperature0.5": "flow_unet_reflow_warm_k1_temperature0.5",
+    "flow_unet_reflow_warm_k1_temperature0.5_warmstart0.25": "flow_unet_reflow_warm_k1_temperature0.5",
+    "flow_unet_k1_warmstart0.75": "flow_unet_k1",
+}
+
+
+def held_out(result: dict) -> dict:
+    """A 500-episode `result` on its env seeds after the screen's (`SCREEN_EPISODES`)."""
+    kept = {key: result[key][SCREEN_EPISODES:] for key in ("successes", "max_rewards")}
+    return result | kept | {"n_episodes": result["n_episodes"] - SCREEN_EPISODES}
+
+
+def held_out_table(results: dict[str, dict]) -> list[str]:
+    """Each `CHOSEN_ON_SCREEN` setting with 500-episode results, on the env seeds the screen did not use: its
+    success, average max reward and failures (`outcome_cells`), paired with the setting it changes and with
+    DDPM-100 (`sign_test_cells`)."""
+    rows = [
+        f"| setting | changes | env seeds | success % (68% interval) | avg max reward | failed, max reward >= "
+        f"{NEAR_MISS} | failed, < {FAR_OFF} | only this one | only the one it changes | sign test p "
+        f"| only this one | only {REFERENCE} | sign test p |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    chosen = {s: base for s, base in CHOSEN_ON_SCREEN.items() if s in results and base in results}
+    if REFERENCE not in results:
+        return rows
+    reference = held_out(results[REFERENCE])
+    for setting, base in {REFERENCE: None, **chosen}.items():
+        r = held_out(results[setting])
+        rate, lo, hi = success_interval(r["successes"])
+        seeds = f"{r['env_seeds'][0] + SCREEN_EPISODES}-{r['env_seeds'][1]}"
+        against = (
+            f"{sign_test_cells(r, held_out(results[base]))} | {sign_test_cells(r, reference)}" if base else "| | | | |"
+        )
+        rows.append(
+            f"| {setting} | {base or ''} | {seeds} | {rate:.1f} ({lo:.1f}-{hi:.1f}) "
+            f"| {statistics.fmean(r['max_rewards']):.3f} | {outcome_cells(r)} | {against} |"
         )
     return rows
 
