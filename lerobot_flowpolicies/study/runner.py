@@ -192,6 +192,7 @@ class Study:
             f"--output={pairs_path}",
         ]
         print(f"[study] drawing reflow pairs: {' '.join(cmd)}", flush=True)
+        self.work.mkdir(parents=True, exist_ok=True)  # nothing was trained here before: the teacher is shipped
         start = time.perf_counter()
         with open(pairs_path.with_suffix(".log"), "w") as log:
             subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=self.repo)
