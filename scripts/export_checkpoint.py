@@ -25,6 +25,7 @@ from lerobot.envs.configs import EnvConfig
 
 import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
 from lerobot_flowpolicies.common.model_card import dataset_card_fields, make_model_card
+from lerobot_flowpolicies.study.evaluation import trained_policy_fields
 from lerobot_flowpolicies.study.machine import describe_machine
 from lerobot_flowpolicies.study.settings import (
     SETTINGS,
@@ -118,7 +119,7 @@ def main() -> None:
     config = PreTrainedConfig.from_pretrained(target)
     train = json.loads((RESULTS / f"train_{args.run}.json").read_text())
     repo_id = train_config["dataset"]["repo_id"]
-    results = measured_results(args.run, args.step, train_config["policy"])
+    results = measured_results(args.run, args.step, trained_policy_fields(target))
     revisions = sorted({r["git_revision"][:7] for r in results})
     machines = sorted({r["machine"] for r in results})
     env = train_config["env"]

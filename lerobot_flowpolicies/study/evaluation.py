@@ -1,6 +1,7 @@
 """Evaluating a checkpoint: `lerobot-eval` on gym-pusht (the command and its result, as the study, the image
 study and the tests run it), and the policy with evaluation-time overrides applied the way lerobot-eval does."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -46,6 +47,14 @@ def read_eval_result(output_dir: str | Path) -> dict:
     episodes = {key: metrics.get(key, []) for key in ("successes", "max_rewards", "sum_rewards", "video_paths")}
     overall = {key: info["overall"][key] for key in ("pc_success", "avg_max_reward", "n_episodes")}
     return overall | episodes
+
+
+def trained_policy_fields(checkpoint: str | Path) -> dict:
+    """The policy config fields `checkpoint` was trained with (its train_config.json), with each field its type
+    gained since at that field's default."""
+    policy = json.loads((Path(checkpoint) / "train_config.json").read_text())["policy"]
+    fields = dataclasses.fields(PreTrainedConfig.get_choice_class(policy["type"]))
+    return {f.name: f.default for f in fields if f.default is not dataclasses.MISSING} | policy
 
 
 def load_policy(checkpoint: str | Path, overrides: dict | None = None, device: str | None = None) -> tuple:

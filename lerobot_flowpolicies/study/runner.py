@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lerobot_flowpolicies.study import settings
-from lerobot_flowpolicies.study.evaluation import lerobot_eval_command, read_eval_result
+from lerobot_flowpolicies.study.evaluation import lerobot_eval_command, read_eval_result, trained_policy_fields
 from lerobot_flowpolicies.study.machine import describe_machine, git_revision
 from lerobot_flowpolicies.study.media import video_to_gif
 from lerobot_flowpolicies.study.settings import (
@@ -340,7 +340,7 @@ class Study:
         if path.exists() or not checkpoint.is_dir():
             return
         if checkpoint != self.checkpoint(run, step):  # the shipped copy, whose config's defaults are not as trained
-            overrides = as_trained(run, overrides, json.loads((checkpoint / "train_config.json").read_text())["policy"])
+            overrides = as_trained(run, overrides, trained_policy_fields(checkpoint))
         out = self.work / "eval" / setting / f"{step:06d}_{n_episodes}"
         shutil.rmtree(out, ignore_errors=True)
         cmd = lerobot_eval_command(

@@ -200,8 +200,9 @@ SHIPPED_DEFAULTS: dict[str, tuple[str, str]] = {
         "had more successes there but a lower reward",
     ),
     "flow_unet_reflow_warm": (
-        "flow_unet_reflow_warm_k1_temperature0.5",
-        "one call at temperature 0.5: the most successes of its settings on the screen",
+        "flow_unet_reflow_warm_k1_temperature0.5_warmstart0.25",
+        "one call at temperature 0.5, each chunk after the first started at t0 = 0.25 from the previous chunk's "
+        "remaining actions: the most successes of its settings on the screen",
     ),
 }
 
