@@ -106,8 +106,8 @@ def test_the_sampling_temperature_scales_the_prior_noise(policy_type):
         tiny_config(policy_type, sampling_temperature=-1.0)
 
 
-def test_a_warm_start_begins_each_chunk_after_the_first_from_the_previous_chunks_remaining_actions():
-    policy = tiny_policy("flow_unet", num_inference_steps=1, warm_start_time=0.25)
+def test_chained_sampling_begins_each_chunk_after_the_first_from_the_previous_chunks_remaining_actions():
+    policy = tiny_policy("flow_unet", num_inference_steps=1, chain_time=0.25)
     model, steps = policy.diffusion, policy.config.n_action_steps
     chunk = torch.arange(HORIZON, dtype=torch.float32)[None, :, None].expand(2, -1, 2)
     torch.testing.assert_close(remaining_actions(chunk, steps)[0, :, 0], torch.tensor([4.0, 5, 6, 7, 7, 7, 7, 7]))
@@ -122,7 +122,7 @@ def test_a_warm_start_begins_each_chunk_after_the_first_from_the_previous_chunks
         policy.reset()  # a new episode starts from noise again
         again = model.conditional_sample(2, global_cond=cond, noise=noise[2])
         torch.testing.assert_close(again, noise[2] + model.velocity(noise[2], torch.zeros(2), cond))
-        policy.config.warm_start_time = 0.0  # off: every chunk from noise, nothing kept
+        policy.config.chain_time = 0.0  # off: every chunk from noise, nothing kept
         policy.reset()
         for x0 in noise[:2]:
             torch.testing.assert_close(
@@ -229,7 +229,7 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("shortcut_unet", {"bootstrap_fraction": 0.0}, "bootstrap_fraction"),
         ("flow_unet", {"n_action_steps": 12}, "n_action_steps"),
         ("flow_unet", {"reflow_teacher_steps": 0}, "reflow_teacher_steps must be >= 1"),
-        ("flow_unet", {"warm_start_time": 1.0}, r"warm_start_time must be in \[0, 1\)"),
+        ("flow_unet", {"chain_time": 1.0}, r"chain_time must be in \[0, 1\)"),
         ("flow_unet", {"reflow_pairs_path": "p", "reflow_teacher_path": "t"}, "Set one of"),
         ("dmd_unet", {"num_inference_steps": 2}, "one UNet call per chunk"),
         ("dmd_unet", {"dmd_time_min": 0.5, "dmd_time_max": 0.5}, "dmd_time_min < dmd_time_max"),

@@ -221,8 +221,8 @@ def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where
 def test_a_sampling_setting_added_after_training_is_evaluated_from_the_shipped_checkpoint_as_trained(
     pusht_study, monkeypatch
 ):
-    warm_start = "flow_unet_reflow_warm_k1_temperature0.5_warmstart0.5"
-    assert warm_start in FINAL_ONLY and evaluation_points(warm_start, 5_000) == [(5_000, 100)]
+    chained = "flow_unet_reflow_warm_k1_temperature0.5_chained0.5"
+    assert chained in FINAL_ONLY and evaluation_points(chained, 5_000) == [(5_000, 100)]
     for setting in settings_of("flow_unet_reflow_warm"):  # every result of the curve exists
         for step, n in evaluation_points(setting, 5_000):
             if setting not in FINAL_ONLY:
@@ -298,12 +298,12 @@ def test_a_setting_chosen_on_the_screen_is_compared_on_the_env_seeds_the_screen_
     results = {  # the chosen setting wins every screening episode; on the rest it is level with what it changes
         "diffusion_ddpm100": result(False, [True, True, True, False], [1.0, 1.0, 1.0, 0.2]),
         "flow_unet_k1": result(False, [True, False, False, False], [1.0, 0.95, 0.3, 0.6]),
-        "flow_unet_k1_warmstart0.75": result(True, [False, True, False, False], [0.8, 1.0, 0.4, 0.92]),
+        "flow_unet_k1_chained0.75": result(True, [False, True, False, False], [0.8, 1.0, 0.4, 0.92]),
     }
     rows = held_out_table(results)
     assert rows[2] == "| diffusion_ddpm100 |  | 100100-100103 | 75.0 (47.7-85.3) | 0.800 | 0 | 1 | | | | | | |"
     assert rows[3] == (
-        "| flow_unet_k1_warmstart0.75 | flow_unet_k1 | 100100-100103 | 25.0 (14.7-52.3) | 0.780 | 1 | 1 "
+        "| flow_unet_k1_chained0.75 | flow_unet_k1 | 100100-100103 | 25.0 (14.7-52.3) | 0.780 | 1 | 1 "
         "| 1 | 1 | 1.000 | 0 | 2 | 0.500 |"
     )
 

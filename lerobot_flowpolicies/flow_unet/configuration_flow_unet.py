@@ -30,8 +30,8 @@ class FlowUnetConfig(GenerativeUnetConfig):
             every frame of the training dataset, drawn once by `lerobot-flowpolicies-reflow-pairs` (Liu et
             al.'s fixed coupling); each training window takes one of its frame's pairs at random, and a step
             costs what a flow-matching step does.
-        warm_start_time: t0 in [0, 1), an inference-time option (0, the default, turns it off). With t0 > 0,
-            every chunk after an episode's first starts its ODE at time t0, from
+        chain_time: chained sampling, an inference-time option: t0 in [0, 1) (0, the default, turns it
+            off). With t0 > 0, every chunk after an episode's first starts its ODE at time t0, from
             (1 - t0) noise + t0 (the previous chunk's actions that were planned but not yet executed, moved
             `n_action_steps` earlier, the last one repeated to fill the horizon), and its K Euler steps cover
             [t0, 1]: consecutive chunks keep to the mode the previous one chose (as Streaming Flow Policy and
@@ -47,7 +47,7 @@ class FlowUnetConfig(GenerativeUnetConfig):
     reflow_teacher_path: str | None = None
     reflow_teacher_steps: int = 10
     reflow_pairs_path: str | None = None
-    warm_start_time: float = 0.0
+    chain_time: float = 0.0
 
     def __post_init__(self):
         super().__post_init__()
@@ -57,7 +57,7 @@ class FlowUnetConfig(GenerativeUnetConfig):
             raise PolicyConfigError(
                 "Set one of reflow_teacher_path (online teacher) and reflow_pairs_path (fixed pairs)"
             )
-        if not 0.0 <= self.warm_start_time < 1.0:
-            raise PolicyConfigError(f"warm_start_time must be in [0, 1), got {self.warm_start_time}")
+        if not 0.0 <= self.chain_time < 1.0:
+            raise PolicyConfigError(f"chain_time must be in [0, 1), got {self.chain_time}")
         if self.reflow_teacher_steps < 1:
             raise PolicyConfigError(f"reflow_teacher_steps must be >= 1, got {self.reflow_teacher_steps}")

@@ -3,8 +3,8 @@
 Training (Lipman et al. 2023, Alg. 1): x0 ~ N(0, I), x1 = action chunk, a coupling between them (for reflow,
 x1 is the teacher's ODE solution from x0: online, or a pair drawn once, see `reflow_pairs`), t ~ p(t),
 x_t = (1 - t) x0 + t x1, loss ||v(x_t, t | o) - (x1 - x0)||^2.
-Inference (Alg. 2): K Euler steps from x0 ~ N(0, T^2 I), T = `sampling_temperature` (1 by default); with
-`warm_start_time` t0 > 0, from (1 - t0) x0 + t0 (the previous chunk's remaining actions) at time t0.
+Inference (Alg. 2): K Euler steps from x0 ~ N(0, T^2 I), T = `sampling_temperature` (1 by default); chained
+(`chain_time` t0 > 0), from (1 - t0) x0 + t0 (the previous chunk's remaining actions) at time t0.
 """
 
 import torch
@@ -27,7 +27,7 @@ def remaining_actions(chunk: Tensor, executed: int) -> Tensor:
 
 class FlowUnetModel(UnetChunkModel):
     """`previous_chunk`: the last sampled chunk's remaining actions (`remaining_actions`), kept between calls
-    when `warm_start_time` > 0 and cleared by the policy's `reset`."""
+    when `chain_time` > 0 and cleared by the policy's `reset`."""
 
     config: FlowUnetConfig
 
@@ -45,11 +45,11 @@ class FlowUnetModel(UnetChunkModel):
     def conditional_sample(self, batch_size, global_cond=None, generator=None, noise=None) -> Tensor:
         x0 = self.prior_noise(batch_size, generator, noise)
         previous = self.previous_chunk
-        t0 = self.config.warm_start_time if previous is not None and previous.shape == x0.shape else 0.0
+        t0 = self.config.chain_time if previous is not None and previous.shape == x0.shape else 0.0
         if t0 > 0:  # not an episode's first chunk
             x0, _ = linear_path(x0, previous, torch.full((batch_size,), t0, device=x0.device, dtype=x0.dtype))
         actions = self.solve(x0, global_cond, self.config.num_inference_steps, t_start=t0)
-        if self.config.warm_start_time > 0:
+        if self.config.chain_time > 0:
             self.previous_chunk = remaining_actions(actions, self.config.n_action_steps)
         return actions
 
@@ -95,6 +95,6 @@ class FlowUnetPolicy(UnetChunkPolicy):
     model_class = FlowUnetModel
 
     def reset(self):
-        """LeRobot's (observation and action queues), and the warm start's previous chunk: a new episode."""
+        """LeRobot's (observation and action queues), and chained sampling's previous chunk: a new episode."""
         super().reset()
         self.diffusion.previous_chunk = None

@@ -8,6 +8,8 @@ from pathlib import Path
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
+import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types that trained_policy_fields reads)
+
 
 def lerobot_eval_command(
     executable: str | Path,

@@ -80,29 +80,29 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "shortcut_unet_k1_temperature0.5": ("shortcut_unet", {"num_inference_steps": 1, "sampling_temperature": 0.5}),
     "dmd_unet_k1": ("dmd_unet", {}),
     "dmd_unet_k1_temperature0.5": ("dmd_unet", {"sampling_temperature": 0.5}),
-    # inference-time warm start (flow_unet's warm_start_time t0): each chunk after an episode's first starts at
+    # chained sampling (flow_unet's chain_time t0): each chunk after an episode's first starts at
     # time t0 from the previous chunk's remaining actions, for the one-call student at its shipped temperature
     # and for flow_unet at one call
     **{
-        f"flow_unet_reflow_warm_k1_temperature0.5_warmstart{t}": (
+        f"flow_unet_reflow_warm_k1_temperature0.5_chained{t}": (
             "flow_unet_reflow_warm",
-            {"num_inference_steps": 1, "sampling_temperature": 0.5, "warm_start_time": t},
+            {"num_inference_steps": 1, "sampling_temperature": 0.5, "chain_time": t},
         )
         for t in (0.25, 0.5, 0.75)
     },
     **{
-        f"flow_unet_k1_warmstart{t}": ("flow_unet", {"num_inference_steps": 1, "warm_start_time": t})
+        f"flow_unet_k1_chained{t}": ("flow_unet", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.25, 0.5, 0.75, 0.9)
     },
 }
 # settings that change only how a trained checkpoint samples, added after its training: evaluated at its final
 # checkpoint alone (no learning curve), from the shipped copy where the study's own is gone
-FINAL_ONLY = tuple(setting for setting in SETTINGS if "_warmstart" in setting)
+FINAL_ONLY = tuple(setting for setting in SETTINGS if "_chained" in setting)
 
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
 # 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
 # flow at 1, 2, 4 and 10 steps, the one-step finalists (the warm-started student at temperatures 1 to 0, the
-# cold reflow student, MeanFlow), the shortcut model, the distribution-matching student and the warm start's
+# cold reflow student, MeanFlow), the shortcut model, the distribution-matching student and chained sampling's
 # best t0 on the 100-episode screen for the student and for flow_unet at one call
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
@@ -127,8 +127,8 @@ LARGE_EVAL = (
     "meanflow_unet_k1",
     "dmd_unet_k1",
     "dmd_unet_k1_temperature0.5",
-    "flow_unet_reflow_warm_k1_temperature0.5_warmstart0.25",
-    "flow_unet_k1_warmstart0.75",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
+    "flow_unet_k1_chained0.75",
     "shortcut_unet_k1",
     "shortcut_unet_k1_temperature0.5",
     "shortcut_unet_k2",
@@ -200,7 +200,7 @@ SHIPPED_DEFAULTS: dict[str, tuple[str, str]] = {
         "had more successes there but a lower reward",
     ),
     "flow_unet_reflow_warm": (
-        "flow_unet_reflow_warm_k1_temperature0.5_warmstart0.25",
+        "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
         "one call at temperature 0.5, each chunk after the first started at t0 = 0.25 from the previous chunk's "
         "remaining actions: the most successes of its settings on the screen",
     ),

@@ -35,6 +35,16 @@ LEARNING_CURVES = (
     "meanflow_unet_equal_wall_k1",
     "shortcut_unet_k1",
 )
+# the report's 500-episode table: the settings of LARGE_EVAL but these, which details.md's alone holds
+DETAILS_ONLY_500 = (
+    "flow_unet_k10_temperature0.5",
+    "flow_unet_k1_temperature0.5",
+    "flow_unet_reflow_warm_k1",
+    "flow_unet_reflow_warm_k1_temperature0.25",
+    "flow_unet_reflow_warm_k1_temperature0",
+    "shortcut_unet_k1_temperature0.5",
+    "dmd_unet_k1",
+)
 # the report's own GIFs: diffusion against regression, and the best flow policies at 10 calls and at one
 SUMMARY_GIFS = (REFERENCE, "regression_unet", "flow_unet_k10", "flow_unet_reflow_warm_k1_temperature0.5")
 # success and average max reward against NFE: each family's settings, by NFE
@@ -146,8 +156,8 @@ SCREEN_EPISODES = 100  # the first env seeds of a 500-episode evaluation: the 10
 CHOSEN_ON_SCREEN = {
     "flow_unet_reflow_warm_k1_temperature0.5": "flow_unet_reflow_warm_k1",
     "dmd_unet_k1_temperature0.5": "flow_unet_reflow_warm_k1_temperature0.5",
-    "flow_unet_reflow_warm_k1_temperature0.5_warmstart0.25": "flow_unet_reflow_warm_k1_temperature0.5",
-    "flow_unet_k1_warmstart0.75": "flow_unet_k1",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25": "flow_unet_reflow_warm_k1_temperature0.5",
+    "flow_unet_k1_chained0.75": "flow_unet_k1",
 }
 
 
