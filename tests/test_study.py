@@ -1,5 +1,6 @@
 import json
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -246,6 +247,18 @@ def test_a_sampling_setting_added_after_training_is_evaluated_from_the_shipped_c
     assert {"--policy.num_inference_steps=1", "--policy.sampling_temperature=1.0"} <= set(commands[0])
     recorded = json.loads(pusht_study.result_path("flow_unet_reflow_warm_k1", 5_000, 100).read_text())
     assert "--policy.path=report/checkpoints/flow_unet_reflow_warm " in recorded["command"]
+
+
+def test_a_checkpoint_trained_before_a_field_existed_reads_as_trained_with_it_at_its_default():
+    """In a fresh process, as the runner evaluates: the shipped flow_unet's train config predates chain_time."""
+    repo = Path(__file__).parents[1]
+    assert "chain_time" not in (repo / "report/checkpoints/flow_unet/train_config.json").read_text()
+    code = (
+        "from lerobot_flowpolicies.study.evaluation import trained_policy_fields; "
+        "print(trained_policy_fields('report/checkpoints/flow_unet')['chain_time'])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=repo, capture_output=True, text=True, check=True)
+    assert out.stdout.split()[-1] == "0.0"
 
 
 def test_a_warm_started_run_inherits_the_teachers_recorded_cost_up_to_its_checkpoint(pusht_study):

@@ -37,6 +37,7 @@ from lerobot_flowpolicies.flows import (
 
 class DmdUnetModel(FlowUnetModel):
     config: DmdUnetConfig
+    chain_time = 0.0  # the generator is trained at t = 0 alone: no chained sampling
 
     def __init__(self, config: DmdUnetConfig):
         super().__init__(config)

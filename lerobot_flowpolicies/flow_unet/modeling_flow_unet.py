@@ -35,6 +35,11 @@ class FlowUnetModel(UnetChunkModel):
         super().__init__(config)
         self.previous_chunk: Tensor | None = None
 
+    @property
+    def chain_time(self) -> float:
+        """t0 of chained sampling (0: off): the config's `chain_time`."""
+        return self.config.chain_time
+
     def velocity(self, x: Tensor, t: Tensor, global_cond: Tensor) -> Tensor:
         """x (B, horizon, action_dim), t (B,), global_cond (B, D) -> velocity (B, horizon, action_dim)."""
         return self.unet(x, self.unet_time(t), global_cond=global_cond)
@@ -45,11 +50,11 @@ class FlowUnetModel(UnetChunkModel):
     def conditional_sample(self, batch_size, global_cond=None, generator=None, noise=None) -> Tensor:
         x0 = self.prior_noise(batch_size, generator, noise)
         previous = self.previous_chunk
-        t0 = self.config.chain_time if previous is not None and previous.shape == x0.shape else 0.0
+        t0 = self.chain_time if previous is not None and previous.shape == x0.shape else 0.0
         if t0 > 0:  # not an episode's first chunk
             x0, _ = linear_path(x0, previous, torch.full((batch_size,), t0, device=x0.device, dtype=x0.dtype))
         actions = self.solve(x0, global_cond, self.config.num_inference_steps, t_start=t0)
-        if self.config.chain_time > 0:
+        if self.chain_time > 0:
             self.previous_chunk = remaining_actions(actions, self.config.n_action_steps)
         return actions
 
