@@ -23,7 +23,7 @@ from lerobot_flowpolicies.common.configuration_unet_policy import PolicyConfigEr
 from lerobot_flowpolicies.common.model_card import make_model_card
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
 from lerobot_flowpolicies.common.reflow_pairs import save_reflow_pairs
-from lerobot_flowpolicies.flow_unet.modeling_flow_unet import remaining_actions
+from lerobot_flowpolicies.flow_unet.modeling_flow_unet import shifted_chunk
 from lerobot_flowpolicies.flows import euler
 from lerobot_flowpolicies.registry import POLICY_TYPES
 
@@ -106,30 +106,30 @@ def test_the_sampling_temperature_scales_the_prior_noise(policy_type):
         tiny_config(policy_type, sampling_temperature=-1.0)
 
 
-def test_chained_sampling_begins_each_chunk_after_the_first_from_the_previous_chunks_remaining_actions():
+def test_chained_sampling_starts_each_chunk_of_an_episode_after_the_first_from_the_previous_one():
     policy = tiny_policy("flow_unet", num_inference_steps=1, chain_time=0.25)
-    model, steps = policy.diffusion, policy.config.n_action_steps
+    model, steps = policy.diffusion, policy.config.n_action_steps  # 4 of the horizon's 8
     chunk = torch.arange(HORIZON, dtype=torch.float32)[None, :, None].expand(2, -1, 2)
-    torch.testing.assert_close(remaining_actions(chunk, steps)[0, :, 0], torch.tensor([4.0, 5, 6, 7, 7, 7, 7, 7]))
+    torch.testing.assert_close(shifted_chunk(chunk, steps)[0, :, 0], torch.tensor([4.0, 5, 6, 7, 7, 7, 7, 7]))
+    obs = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
     noise = [torch.randn(2, HORIZON, 2) for _ in range(3)]
     with torch.no_grad():
-        cond = model.encode_observations(fork_batch(2))
-        first = model.conditional_sample(2, global_cond=cond, noise=noise[0])
-        torch.testing.assert_close(first, noise[0] + model.velocity(noise[0], torch.zeros(2), cond))  # from t = 0
-        second = model.conditional_sample(2, global_cond=cond, noise=noise[1])
-        x_t0 = 0.75 * noise[1] + 0.25 * remaining_actions(first, steps)
-        torch.testing.assert_close(second, x_t0 + 0.75 * model.velocity(x_t0, torch.full((2,), 0.25), cond))
-        policy.reset()  # a new episode starts from noise again
-        again = model.conditional_sample(2, global_cond=cond, noise=noise[2])
-        torch.testing.assert_close(again, noise[2] + model.velocity(noise[2], torch.zeros(2), cond))
-        policy.config.chain_time = 0.0  # off: every chunk from noise, nothing kept
+        cond = model.encode_observations({key: value[:, None].expand(-1, N_OBS, -1) for key, value in obs.items()})
+        first = noise[0] + model.velocity(noise[0], torch.zeros(2), cond)  # an episode's first chunk: from t = 0
+        x_t0 = 0.75 * noise[1] + 0.25 * shifted_chunk(first, steps)
+        second = x_t0 + 0.75 * model.velocity(x_t0, torch.full((2,), 0.25), cond)
+        executed = [policy.select_action(dict(obs), noise=noise[i // steps]) for i in range(2 * steps)]
+        torch.testing.assert_close(executed[0], first[:, N_OBS - 1])
+        torch.testing.assert_close(executed[steps], second[:, N_OBS - 1])  # the next chunk, chained
+        # a chunk asked for directly is not chained, and a new episode starts from t = 0 again
+        direct = model.conditional_sample(2, global_cond=cond, noise=noise[2])
+        torch.testing.assert_close(direct, noise[2] + model.velocity(noise[2], torch.zeros(2), cond))
         policy.reset()
-        for x0 in noise[:2]:
-            torch.testing.assert_close(
-                model.conditional_sample(2, global_cond=cond, noise=x0),
-                x0 + model.velocity(x0, torch.zeros(2), cond),
-            )
         assert model.previous_chunk is None
+        torch.testing.assert_close(policy.select_action(dict(obs), noise=noise[2]), direct[:, N_OBS - 1])
+        dmd = tiny_policy("dmd_unet")  # its generator is trained at t = 0 alone: never chained
+        dmd.select_action(dict(obs))
+        assert dmd.diffusion.previous_chunk is None
 
 
 def test_meanflow_identity_holds_for_an_analytic_flow():

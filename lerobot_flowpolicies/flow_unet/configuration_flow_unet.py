@@ -31,12 +31,11 @@ class FlowUnetConfig(GenerativeUnetConfig):
             al.'s fixed coupling); each training window takes one of its frame's pairs at random, and a step
             costs what a flow-matching step does.
         chain_time: chained sampling, an inference-time option: t0 in [0, 1) (0, the default, turns it
-            off). With t0 > 0, every chunk after an episode's first starts its ODE at time t0, from
-            (1 - t0) noise + t0 (the previous chunk's actions that were planned but not yet executed, moved
-            `n_action_steps` earlier, the last one repeated to fill the horizon), and its K Euler steps cover
-            [t0, 1]: consecutive chunks keep to the mode the previous one chose (as Streaming Flow Policy and
-            OFP start from the previous actions). It assumes `n_action_steps` actions were executed between
-            two chunks, as `select_action` does.
+            off). With t0 > 0, every chunk `select_action` draws after an episode's first starts its ODE at
+            time t0, from (1 - t0) noise + t0 (the previous chunk moved `n_action_steps` earlier, onto the new
+            chunk's times, its last action repeated to fill the horizon), and its K Euler steps cover [t0, 1]:
+            consecutive chunks keep to the mode the previous one chose (as Streaming Flow Policy and OFP start
+            from the previous actions). A direct `predict_action_chunk` call is never chained.
 
     The teacher and the pairs table are opened where training first needs them, never when a config is
     parsed: a reflowed student loads and evaluates on any machine, from the Hub too, without either.

@@ -4,7 +4,8 @@ Training (Lipman et al. 2023, Alg. 1): x0 ~ N(0, I), x1 = action chunk, a coupli
 x1 is the teacher's ODE solution from x0: online, or a pair drawn once, see `reflow_pairs`), t ~ p(t),
 x_t = (1 - t) x0 + t x1, loss ||v(x_t, t | o) - (x1 - x0)||^2.
 Inference (Alg. 2): K Euler steps from x0 ~ N(0, T^2 I), T = `sampling_temperature` (1 by default); chained
-(`chain_time` t0 > 0), from (1 - t0) x0 + t0 (the previous chunk's remaining actions) at time t0.
+(`chain_time` t0 > 0, the chunks `select_action` draws in an episode), from (1 - t0) x0 + t0 (the previous chunk
+moved onto the new one's times) at time t0.
 """
 
 import torch
@@ -18,22 +19,24 @@ from lerobot_flowpolicies.flow_unet.configuration_flow_unet import FlowUnetConfi
 from lerobot_flowpolicies.flows import couple, euler, linear_path, sample_time
 
 
-def remaining_actions(chunk: Tensor, executed: int) -> Tensor:
-    """(B, horizon, action_dim) chunk -> the same shape on the next chunk's times: its actions after the
-    `executed` first ones, moved to the front, the last repeated to fill the horizon."""
-    rest = chunk[:, executed:]
-    return torch.cat([rest, rest[:, -1:].expand(-1, executed, -1)], dim=1)
+def shifted_chunk(chunk: Tensor, steps: int) -> Tensor:
+    """(B, horizon, action_dim) chunk -> the same shape on the times of the chunk drawn `steps` steps later: its
+    actions from index `steps` on, moved to the front, the last repeated to fill the horizon."""
+    rest = chunk[:, steps:]
+    return torch.cat([rest, rest[:, -1:].expand(-1, steps, -1)], dim=1)
 
 
 class FlowUnetModel(UnetChunkModel):
-    """`previous_chunk`: the last sampled chunk's remaining actions (`remaining_actions`), kept between calls
-    when `chain_time` > 0 and cleared by the policy's `reset`."""
+    """`previous_chunk`: the last chunk `select_action` drew, moved onto the next chunk's times
+    (`shifted_chunk`), kept when `chain_time` > 0 and cleared by the policy's `reset`; `chaining` is set while
+    `select_action` draws a chunk (a direct `predict_action_chunk` call is never chained)."""
 
     config: FlowUnetConfig
 
     def __init__(self, config: FlowUnetConfig):
         super().__init__(config)
         self.previous_chunk: Tensor | None = None
+        self.chaining = False
 
     @property
     def chain_time(self) -> float:
@@ -49,13 +52,14 @@ class FlowUnetModel(UnetChunkModel):
 
     def conditional_sample(self, batch_size, global_cond=None, generator=None, noise=None) -> Tensor:
         x0 = self.prior_noise(batch_size, generator, noise)
-        previous = self.previous_chunk
+        chained = self.chaining and self.chain_time > 0
+        previous = self.previous_chunk if chained else None
         t0 = self.chain_time if previous is not None and previous.shape == x0.shape else 0.0
         if t0 > 0:  # not an episode's first chunk
             x0, _ = linear_path(x0, previous, torch.full((batch_size,), t0, device=x0.device, dtype=x0.dtype))
         actions = self.solve(x0, global_cond, self.config.num_inference_steps, t_start=t0)
-        if self.chain_time > 0:
-            self.previous_chunk = remaining_actions(actions, self.config.n_action_steps)
+        if chained:
+            self.previous_chunk = shifted_chunk(actions, self.config.n_action_steps)
         return actions
 
     def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
@@ -103,3 +107,12 @@ class FlowUnetPolicy(UnetChunkPolicy):
         """LeRobot's (observation and action queues), and chained sampling's previous chunk: a new episode."""
         super().reset()
         self.diffusion.previous_chunk = None
+
+    def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """LeRobot's; a chunk it draws is chained to the episode's previous one (`chain_time`), as it follows
+        `n_action_steps` executed actions."""
+        self.diffusion.chaining = True
+        try:
+            return super().select_action(batch, noise=noise)
+        finally:
+            self.diffusion.chaining = False

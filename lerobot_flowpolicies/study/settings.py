@@ -81,7 +81,7 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "dmd_unet_k1": ("dmd_unet", {}),
     "dmd_unet_k1_temperature0.5": ("dmd_unet", {"sampling_temperature": 0.5}),
     # chained sampling (flow_unet's chain_time t0): each chunk after an episode's first starts at
-    # time t0 from the previous chunk's remaining actions, for the one-call student at its shipped temperature
+    # time t0 from the previous chunk moved onto its times, for the one-call student at its shipped temperature
     # and for flow_unet at one call
     **{
         f"flow_unet_reflow_warm_k1_temperature0.5_chained{t}": (
@@ -201,8 +201,8 @@ SHIPPED_DEFAULTS: dict[str, tuple[str, str]] = {
     ),
     "flow_unet_reflow_warm": (
         "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
-        "one call at temperature 0.5, each chunk after the first started at t0 = 0.25 from the previous chunk's "
-        "remaining actions: the most successes of its settings on the screen",
+        "one call at temperature 0.5, each chunk after an episode's first started at t0 = 0.25 from the previous "
+        "chunk (chained sampling): the most successes of its settings on the screen",
     ),
 }
 

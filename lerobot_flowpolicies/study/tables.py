@@ -162,9 +162,13 @@ CHOSEN_ON_SCREEN = {
 
 
 def held_out(result: dict) -> dict:
-    """A 500-episode `result` on its env seeds after the screen's (`SCREEN_EPISODES`)."""
-    kept = {key: result[key][SCREEN_EPISODES:] for key in ("successes", "max_rewards")}
-    return result | kept | {"n_episodes": result["n_episodes"] - SCREEN_EPISODES}
+    """A 500-episode `result`'s episodes on its env seeds after the screen's (`SCREEN_EPISODES`): their
+    n_episodes, env_seeds, successes and max_rewards."""
+    return {
+        "n_episodes": result["n_episodes"] - SCREEN_EPISODES,
+        "env_seeds": [result["env_seeds"][0] + SCREEN_EPISODES, result["env_seeds"][1]],
+        **{key: result[key][SCREEN_EPISODES:] for key in ("successes", "max_rewards")},
+    }
 
 
 def held_out_table(results: dict[str, dict]) -> list[str]:
@@ -184,7 +188,7 @@ def held_out_table(results: dict[str, dict]) -> list[str]:
     for setting, base in {REFERENCE: None, **chosen}.items():
         r = held_out(results[setting])
         rate, lo, hi = success_interval(r["successes"])
-        seeds = f"{r['env_seeds'][0] + SCREEN_EPISODES}-{r['env_seeds'][1]}"
+        seeds = f"{r['env_seeds'][0]}-{r['env_seeds'][1]}"
         against = (
             f"{sign_test_cells(r, held_out(results[base]))} | {sign_test_cells(r, reference)}" if base else "| | | | |"
         )
