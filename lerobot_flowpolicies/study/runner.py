@@ -223,20 +223,21 @@ class Study:
         print(f"[study] resumed after {held:.0f} s", flush=True)
         return held
 
-    def results_missing(self, run: str, steps: int) -> bool:
-        return any(
-            not self.result_path(setting, step, n).exists()
+    def missing_steps(self, run: str, steps: int) -> set[int]:
+        """The steps of `run` at which a result of one of its settings (`evaluation_points`) is missing."""
+        return {
+            step
             for setting in settings_of(run)
             for step, n in evaluation_points(setting, steps)
-        )
+            if not self.result_path(setting, step, n).exists()
+        }
+
+    def results_missing(self, run: str, steps: int) -> bool:
+        return bool(self.missing_steps(run, steps))
 
     def needs_training(self, run: str, steps: int) -> bool:
         """Whether a result of `run` is missing at a step that has no checkpoint to evaluate (`trained_checkpoint`)."""
-        return any(
-            not self.result_path(setting, step, n).exists() and not self.trained_checkpoint(run, step).is_dir()
-            for setting in settings_of(run)
-            for step, n in evaluation_points(setting, steps)
-        )
+        return any(not self.trained_checkpoint(run, step).is_dir() for step in self.missing_steps(run, steps))
 
     def evaluate_ready(self, run: str, steps: int) -> None:
         """Evaluate every setting of `run` at each evaluation point whose checkpoint exists and result does not,
