@@ -199,10 +199,22 @@ def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_s
 )
 def test_the_runner_trains_a_reflow_runs_teacher_before_it(pusht_study, policies, expected):
     calls = []
-    pusht_study.train_and_evaluate = lambda run, steps, budget, as_teacher: calls.append((run, steps, as_teacher))
+    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
     pusht_study.run(policies, 20_000, {"rows": []})
-    teachers = {"flow_unet", "flow_unet_seed1001"}  # trained even where their own results all exist
-    assert calls == [(run, 5_000 if "warm" in run else 20_000, run in teachers) for run in expected]
+    teachers = {"flow_unet": 15_000, "flow_unet_seed1001": 15_000}  # trained even where their results all exist
+    assert calls == [(run, 5_000 if "warm" in run else 20_000, teachers.get(run)) for run in expected]
+
+
+def test_a_teacher_whose_results_all_exist_is_trained_only_up_to_the_checkpoint_its_student_needs(pusht_study):
+    cmd = [sys.executable, "-c", FAKE_TRAINER, str(pusht_study.work / "run"), "100,200,300", "0"]
+    segments = []
+    pusht_study.trainer_command = lambda run, steps, budget: cmd
+    pusht_study.record_segment = lambda run, from_step, to_step, wall, cmd: segments.append((from_step, to_step))
+    pusht_study.evaluate_ready = lambda run, steps: (pusht_study.work / "run" / f"seen_{segments[-1][1]}").touch()
+    pusht_study.needs_training = lambda run, steps: False
+    pusht_study.train_and_evaluate("run", 300, 300, teacher_step=200)
+    assert segments == [(0, 100), (100, 200)]  # stopped (not failed) with its checkpoint at 200 saved
+    assert pusht_study.saved_step("run") == 200
 
 
 def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where_the_studys_own_is_gone(pusht_study):
@@ -211,7 +223,7 @@ def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where
     for teacher, step in [("flow_unet", 15_000), ("flow_unet_seed1001", 20_000)]:  # not what was shipped
         assert pusht_study.trained_checkpoint(teacher, step) == pusht_study.checkpoint(teacher, step)
     calls = []
-    pusht_study.train_and_evaluate = lambda run, steps, budget, as_teacher: calls.append(run)
+    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append(run)
     pusht_study.run(["flow_unet_reflow"], 20_000, {"rows": []})
     assert calls == ["flow_unet_reflow"]  # its teacher is not trained again
     own = pusht_study.checkpoint("flow_unet", 20_000)

@@ -288,10 +288,11 @@ class Study:
         try:
             yield trainer
         finally:
-            if trainer.poll() is None:
+            stopped = trainer.poll() is None  # still running when the block ends: stopped on purpose
+            if stopped:
                 trainer.terminate()
                 trainer.wait()
-        if trainer.returncode != 0:
+        if not stopped and trainer.returncode != 0:
             raise SystemExit(f"training {run} failed (exit {trainer.returncode}); see {log_path}")
 
     def saved_checkpoints(
@@ -312,8 +313,9 @@ class Study:
                 yield recorded, step, time.perf_counter() - active_since
                 recorded, active_since = step, time.perf_counter()
 
-    def train(self, run: str, steps: int, budget: int) -> None:
-        """Train `run` to `steps` (resuming from its last checkpoint). As each checkpoint is saved, record its
+    def train(self, run: str, steps: int, budget: int, stop_at: int | None = None) -> None:
+        """Train `run` to `steps` (resuming from its last checkpoint), or stop once the checkpoint at `stop_at`
+        is saved (its learning-rate schedule still that of `steps`). As each checkpoint is saved, record its
         training segment and evaluate every setting whose checkpoint is ready, with the trainer paused (SIGSTOP)
         meanwhile: the two never share the cores, and results arrive during training."""
         start_step = self.saved_step(run)
@@ -324,13 +326,17 @@ class Study:
                 self.record_segment(run, from_step, to_step, wall, cmd)
                 with paused(trainer):
                     self.evaluate_ready(run, steps)
+                if stop_at is not None and to_step >= stop_at:
+                    break
 
-    def train_and_evaluate(self, run: str, steps: int, budget: int, as_teacher: bool = False) -> None:
-        """Train `run` to `steps` unless its final checkpoint exists or (but for a reflow run's teacher,
-        `as_teacher`) every missing result can be evaluated from a shipped checkpoint, then evaluate whatever is
-        still missing. `budget` is the study's step budget."""
-        if not self.checkpoint(run, steps).is_dir() and (as_teacher or self.needs_training(run, steps)):
-            self.train(run, steps, budget)
+    def train_and_evaluate(self, run: str, steps: int, budget: int, teacher_step: int | None = None) -> None:
+        """Train `run` to `steps` unless its final checkpoint exists or every missing result can be evaluated
+        from a shipped checkpoint, then evaluate whatever is still missing. A reflow run's teacher
+        (`teacher_step`: the step of the checkpoint its student needs) is trained even where no result is
+        missing, then only up to that step. `budget` is the study's step budget."""
+        missing = self.needs_training(run, steps)
+        if not self.checkpoint(run, steps).is_dir() and (teacher_step is not None or missing):
+            self.train(run, steps, budget, stop_at=None if missing else teacher_step)
         self.evaluate_ready(run, steps)
 
     def evaluate(self, setting: str, step: int, n_episodes: int, final: bool) -> None:
@@ -388,7 +394,7 @@ class Study:
         trained first."""
         runs = list(runs)
         steps = {run: run_steps(run, budget, benchmark) for run in runs}
-        teachers = set()
+        teachers: dict[str, int] = {}  # teacher run -> the latest step of it a student needs
         for run in [run for run in runs if uses_reflow_pairs(run)]:
             teacher, step = reflow_source(run, budget)
             if (
@@ -397,11 +403,11 @@ class Study:
                 and not self.reflow_pairs(teacher, step).exists()
                 and not self.trained_checkpoint(teacher, step).is_dir()
             ):
-                teachers.add(teacher)
+                teachers[teacher] = max(step, teachers.get(teacher, 0))
                 if teacher not in runs or runs.index(teacher) > runs.index(run):
                     runs = [r for r in runs if r != teacher]
                     runs.insert(runs.index(run), teacher)
                     steps[teacher] = run_steps(teacher, budget, benchmark)
         for run in runs:
             if self.results_missing(run, steps[run]) or run in teachers:
-                self.train_and_evaluate(run, steps[run], budget, as_teacher=run in teachers)
+                self.train_and_evaluate(run, steps[run], budget, teacher_step=teachers.get(run))

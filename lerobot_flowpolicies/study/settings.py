@@ -95,10 +95,6 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         for t in (0.25, 0.5, 0.75, 0.9)
     },
 }
-# settings that change only how a trained checkpoint samples, added after its training: evaluated at its final
-# checkpoint alone (no learning curve), from the shipped copy where the study's own is gone
-FINAL_ONLY = tuple(setting for setting in SETTINGS if "_chained" in setting)
-
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
 # 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
 # flow at 1, 2, 4 and 10 steps, the one-step finalists (the warm-started student at temperatures 1 to 0, the
@@ -142,7 +138,10 @@ EXTRA_SEEDS = (1001, 1002)
 SEEDED = {
     "diffusion": ("diffusion_ddpm100",),
     REFLOW_TEACHER: ("flow_unet_k10",),
-    "flow_unet_reflow_warm": ("flow_unet_reflow_warm_k1_temperature0.5",),
+    "flow_unet_reflow_warm": (
+        "flow_unet_reflow_warm_k1_temperature0.5",
+        "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
+    ),
 }
 
 
@@ -168,6 +167,16 @@ SETTINGS.update(
         for seed in EXTRA_SEEDS
     }
 )
+
+# settings that change only how a trained checkpoint samples, added after its training: evaluated at its final
+# checkpoint alone (no learning curve), from the shipped copy where the study's own is gone
+FINAL_ONLY = tuple(setting for setting in SETTINGS if "_chained" in setting)
+
+# the one-call finalist's other seeds on 500 episodes too: the chained student and the student it changes
+SEEDED_LARGE_EVAL = tuple(
+    seeded_setting(setting, seed) for setting in SEEDED["flow_unet_reflow_warm"] for seed in EXTRA_SEEDS
+)
+LARGE_EVAL += SEEDED_LARGE_EVAL
 
 
 def base_run(run: str) -> str:

@@ -15,6 +15,7 @@ from scipy.stats import beta, binomtest
 from lerobot_flowpolicies.study.settings import (
     EXTRA_SEEDS,
     SEEDED,
+    SEEDED_LARGE_EVAL,
     TRAINING_SEED,
     builds_on,
     nfe,
@@ -44,6 +45,7 @@ DETAILS_ONLY_500 = (
     "flow_unet_reflow_warm_k1_temperature0",
     "shortcut_unet_k1_temperature0.5",
     "dmd_unet_k1",
+    *SEEDED_LARGE_EVAL,
 )
 # the report's own GIFs: diffusion against regression, and the best flow policies at 10 calls and at one
 SUMMARY_GIFS = (REFERENCE, "regression_unet", "flow_unet_k10", "flow_unet_reflow_warm_k1_temperature0.5")
@@ -158,6 +160,12 @@ CHOSEN_ON_SCREEN = {
     "dmd_unet_k1_temperature0.5": "flow_unet_reflow_warm_k1_temperature0.5",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25": "flow_unet_reflow_warm_k1_temperature0.5",
     "flow_unet_k1_chained0.75": "flow_unet_k1",
+    **{
+        seeded_setting("flow_unet_reflow_warm_k1_temperature0.5_chained0.25", seed): seeded_setting(
+            "flow_unet_reflow_warm_k1_temperature0.5", seed
+        )
+        for seed in EXTRA_SEEDS
+    },
 }
 
 
