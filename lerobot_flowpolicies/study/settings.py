@@ -81,13 +81,17 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "dmd_unet_k1": ("dmd_unet", {}),
     "dmd_unet_k1_temperature0.5": ("dmd_unet", {"sampling_temperature": 0.5}),
     # chained sampling (flow_unet's chain_time t0): each chunk after an episode's first starts at
-    # time t0 from the previous chunk moved onto its times, for the one-call student at its shipped temperature
+    # time t0 from the previous chunk moved onto its times, for the one-call student at temperatures 0.5 and 1
     # and for flow_unet at one call
     **{
         f"flow_unet_reflow_warm_k1_temperature0.5_chained{t}": (
             "flow_unet_reflow_warm",
             {"num_inference_steps": 1, "sampling_temperature": 0.5, "chain_time": t},
         )
+        for t in (0.25, 0.5, 0.75)
+    },
+    **{
+        f"flow_unet_reflow_warm_k1_chained{t}": ("flow_unet_reflow_warm", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.25, 0.5, 0.75)
     },
     **{
