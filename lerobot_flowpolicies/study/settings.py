@@ -81,8 +81,8 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "dmd_unet_k1": ("dmd_unet", {}),
     "dmd_unet_k1_temperature0.5": ("dmd_unet", {"sampling_temperature": 0.5}),
     # chained sampling (flow_unet's chain_time t0): each chunk after an episode's first starts at
-    # time t0 from the previous chunk moved onto its times, for the one-call student at temperatures 0.5 and 1
-    # and for flow_unet at one call
+    # time t0 from the previous chunk moved onto its times, for the one-call student at temperatures 0.5, 0.75 and
+    # 1 and for flow_unet at one call
     **{
         f"flow_unet_reflow_warm_k1_temperature0.5_chained{t}": (
             "flow_unet_reflow_warm",
@@ -94,6 +94,10 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         f"flow_unet_reflow_warm_k1_chained{t}": ("flow_unet_reflow_warm", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.25, 0.5, 0.75)
     },
+    "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": (
+        "flow_unet_reflow_warm",
+        {"num_inference_steps": 1, "sampling_temperature": 0.75, "chain_time": 0.25},
+    ),
     **{
         f"flow_unet_k1_chained{t}": ("flow_unet", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.25, 0.5, 0.75, 0.9)
@@ -103,7 +107,7 @@ SETTINGS: dict[str, tuple[str, dict]] = {
 # 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
 # flow at 1, 2, 4 and 10 steps, the one-step finalists (the warm-started student at temperatures 1 to 0, the
 # cold reflow student, MeanFlow), the shortcut model, the distribution-matching student and chained sampling's
-# best t0 on the 100-episode screen for the student and for flow_unet at one call
+# best t0 on the 100-episode screen for flow_unet at one call and for the student at each temperature
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
 LARGE_EVAL = (
@@ -129,6 +133,8 @@ LARGE_EVAL = (
     "dmd_unet_k1_temperature0.5",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
     "flow_unet_k1_chained0.75",
+    "flow_unet_reflow_warm_k1_chained0.25",
+    "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
     "shortcut_unet_k1",
     "shortcut_unet_k1_temperature0.5",
     "shortcut_unet_k2",

@@ -45,6 +45,8 @@ DETAILS_ONLY_500 = (
     "flow_unet_reflow_warm_k1_temperature0",
     "shortcut_unet_k1_temperature0.5",
     "dmd_unet_k1",
+    "flow_unet_reflow_warm_k1_chained0.25",
+    "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
     *SEEDED_LARGE_EVAL,
 )
 # the report's own GIFs: diffusion against regression, and the best flow policies at 10 calls and at one
@@ -160,6 +162,8 @@ CHOSEN_ON_SCREEN = {
     "dmd_unet_k1_temperature0.5": "flow_unet_reflow_warm_k1_temperature0.5",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25": "flow_unet_reflow_warm_k1_temperature0.5",
     "flow_unet_k1_chained0.75": "flow_unet_k1",
+    "flow_unet_reflow_warm_k1_chained0.25": "flow_unet_reflow_warm_k1",
+    "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
     **{
         seeded_setting("flow_unet_reflow_warm_k1_temperature0.5_chained0.25", seed): seeded_setting(
             "flow_unet_reflow_warm_k1_temperature0.5", seed
