@@ -98,6 +98,14 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         "flow_unet_reflow_warm",
         {"num_inference_steps": 1, "sampling_temperature": 0.75, "chain_time": 0.25},
     ),
+    # replanning with chained chunks: 4 of the 16 actions executed before the next call
+    **{
+        f"flow_unet_reflow_warm_k1{temperature}_chained0.25_actions4": (
+            "flow_unet_reflow_warm",
+            {"num_inference_steps": 1, "chain_time": 0.25, "n_action_steps": 4} | overrides,
+        )
+        for temperature, overrides in [("", {}), ("_temperature0.5", {"sampling_temperature": 0.5})]
+    },
     **{
         f"flow_unet_k1_chained{t}": ("flow_unet", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.25, 0.5, 0.75, 0.9)
