@@ -347,9 +347,11 @@ def test_the_seed_table_gives_each_seeds_final_100_episode_result_and_their_spre
         "diffusion_seed1002_ddpm100": result(30, n=50),  # its run's 50-episode point: not final yet
         "flow_unet_k10": result(60),
     }
+    finals["flow_unet_seed1001_k10"] = finals["diffusion_seed1001_ddpm100"] | {"successes": [False] * 40 + [True] * 60}
     rows = seed_table(finals)
-    assert rows[2] == "| diffusion_ddpm100 | 40, 0.900 | 50, 0.900 |  | 2 | 45.0 ± 7.1 |"
-    assert rows[3] == "| flow_unet_k10 | 60, 0.900 |  |  | 1 |  |"
+    assert rows[2] == "| diffusion_ddpm100 | 40, 0.900 | 50, 0.900 |  | 2 | 45.0 ± 7.1 |  |  |"
+    # paired with DDPM-100 of its seed: 20/0 and 50/40 episodes only one of the two succeeds on; 70 against 40
+    assert rows[3] == "| flow_unet_k10 | 60, 0.900 | 60, 0.900 |  | 2 | 60.0 ± 0.0 | 20/0, 50/40 | 0.005 |"
 
 
 def test_the_exporter_refuses_a_checkpoint_whose_losses_differ_and_names_both_machines(tmp_path):

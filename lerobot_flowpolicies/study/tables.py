@@ -98,14 +98,24 @@ def gif_row(setting: str, result: dict) -> str:
     return f"| {setting} | {' | '.join(cells)} |"
 
 
+def only_counts(result: dict, reference: dict) -> tuple[int, int]:
+    """(episodes only `result` succeeds on, only `reference` does), on their shared env seeds."""
+    n = min(result["n_episodes"], reference["n_episodes"])
+    pairs = list(zip(result["successes"][:n], reference["successes"][:n], strict=True))
+    return sum(a and not b for a, b in pairs), sum(b and not a for a, b in pairs)
+
+
+def sign_test_p(only: int, only_ref: int) -> str:
+    """The two-sided exact sign test's p on the episodes only one of two settings succeeds on, as a table cell."""
+    p = binomtest(only, only + only_ref).pvalue if only + only_ref else 1.0
+    return "<0.001" if p < 0.001 else f"{p:.3f}"
+
+
 def sign_test_cells(result: dict, reference: dict) -> str:
     """Episodes only `result` succeeds on, only `reference` does (on their shared env seeds), and the two-sided
     exact sign test's p on them: as table cells."""
-    n = min(result["n_episodes"], reference["n_episodes"])
-    pairs = list(zip(result["successes"][:n], reference["successes"][:n], strict=True))
-    only, only_ref = sum(a and not b for a, b in pairs), sum(b and not a for a, b in pairs)
-    p = binomtest(only, only + only_ref).pvalue if only + only_ref else 1.0
-    return f"{only} | {only_ref} | {'<0.001' if p < 0.001 else f'{p:.3f}'}"
+    only, only_ref = only_counts(result, reference)
+    return f"{only} | {only_ref} | {sign_test_p(only, only_ref)}"
 
 
 def paired_cells(result: dict, reference: dict) -> str:
@@ -213,18 +223,24 @@ def held_out_table(results: dict[str, dict]) -> list[str]:
 
 def seed_table(finals: dict[str, dict]) -> list[str]:
     """Each repeated setting's final 100-episode success and average max reward for each training seed (a seed
-    whose run has not reached its final evaluation is left empty), and the mean and standard deviation of the
-    success rate over the seeds that ran."""
+    whose run has not reached its final evaluation is left empty), the mean and standard deviation of the
+    success rate over the seeds that ran, and its pairing with DDPM-100 of the same seed: the episodes only
+    one of the two succeeds on, per seed, and the sign test on their sums over the seeds."""
     seeds = (TRAINING_SEED, *EXTRA_SEEDS)
     rows = [
         "| setting | "
         + " | ".join(f"seed {seed}: success %, avg max reward" for seed in seeds)
-        + " | seeds | success % over seeds (mean ± sd) |",
-        "|---|" + "---:|" * (len(seeds) + 2),
+        + f" | seeds | success % over seeds (mean ± sd) | only this one / only {REFERENCE} of its seed "
+        "| sign test p, summed over seeds |",
+        "|---|" + "---:|" * (len(seeds) + 4),
     ]
+
+    def final(setting: str, seed: int) -> dict | None:
+        r = finals.get(setting if seed == TRAINING_SEED else seeded_setting(setting, seed))
+        return r if r is not None and r["n_episodes"] == 100 else None
+
     for setting in [s for names in SEEDED.values() for s in names]:
-        names = [setting if seed == TRAINING_SEED else seeded_setting(setting, seed) for seed in seeds]
-        results = [finals[name] if finals.get(name, {}).get("n_episodes") == 100 else None for name in names]
+        results = [final(setting, seed) for seed in seeds]
         rates = [None if r is None else 100 * sum(r["successes"]) / r["n_episodes"] for r in results]
         cells = [
             "" if r is None else f"{rate:.0f}, {r['avg_max_reward']:.3f}"
@@ -232,7 +248,17 @@ def seed_table(finals: dict[str, dict]) -> list[str]:
         ]
         ran = [rate for rate in rates if rate is not None]
         spread = f"{statistics.mean(ran):.1f} ± {statistics.stdev(ran):.1f}" if len(ran) > 1 else ""
-        rows.append(f"| {setting} | {' | '.join(cells)} | {len(ran)} | {spread} |")
+        references = [final(REFERENCE, seed) for seed in seeds]
+        counts = [
+            only_counts(r, ref)
+            for r, ref in zip(results, references, strict=True)
+            if setting != REFERENCE and r is not None and ref is not None
+        ]
+        pooled = sign_test_p(sum(a for a, _ in counts), sum(b for _, b in counts)) if counts else ""
+        rows.append(
+            f"| {setting} | {' | '.join(cells)} | {len(ran)} | {spread} "
+            f"| {', '.join(f'{a}/{b}' for a, b in counts)} | {pooled} |"
+        )
     return rows
 
 
