@@ -3,7 +3,7 @@
     python scripts/measure_test_margins.py [--seeds 0 1 2 3 4] [--threads 1 2] [--checks fork_flow_unet ...]
         [--output report/results/test_margins]
 
-Runs each check's training with every seed and thread count (the tests run seed 0 with 2 threads) and writes
+Runs each check's training with every seed and thread count (the tests run seed 0 with 1 thread) and writes
 OUTPUT.json (every value) and OUTPUT.md (per bounded quantity: its bound, the worst value, the mean and the
 worst margin), with the machine and the command. Run it with nothing else on the cores: it takes minutes.
 """
@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> None:
     machine = describe_machine()
     header = (
         f"Worst value of each quantity the training tests bound, over seeds {args.seeds} and torch threads "
-        f"{args.threads} (the tests: seed 0, 2 threads). Machine: {machine}. Command: `{command.strip()}`."
+        f"{args.threads} (the tests: seed 0, 1 thread). Machine: {machine}. Command: `{command.strip()}`."
     )
     args.output.parent.mkdir(parents=True, exist_ok=True)
     result = {

@@ -10,7 +10,7 @@ import torch
 
 from lerobot_flowpolicies.study.machine import describe_machine
 
-TORCH_THREADS = 2  # every test's torch threads, on any machine
+TORCH_THREADS = 1  # every test's torch threads, on any machine (the suite runs one worker per core)
 torch.set_num_threads(TORCH_THREADS)
 MACHINE = describe_machine(TORCH_THREADS)
 

@@ -2,7 +2,7 @@
 
 Each `measure_*` trains from `seed` and returns the quantities its test bounds (and the trained policy, for the
 test's other checks); `CHECKS` pairs each with its settings and bounds. The tests run seed 0 on the suite's
-2 torch threads. `scripts/measure_test_margins.py` runs every check over several seeds and thread counts and
+1 torch thread. `scripts/measure_test_margins.py` runs every check over several seeds and thread counts and
 writes the worst value of each quantity beside its bound: a short training run ends somewhere else on another
 CPU's kernels, so a bound is only as good as the margin measured for it.
 """

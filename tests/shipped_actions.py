@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from conftest import TORCH_THREADS
 from safetensors.torch import save_file
 
 import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types)
@@ -46,6 +47,7 @@ def shipped_actions(checkpoint: Path) -> torch.Tensor:
 
 
 def main() -> None:
+    torch.set_num_threads(TORCH_THREADS)  # the suite's
     tensors = {path.name: shipped_actions(path).contiguous() for path in CHECKPOINTS}
     RECORD.parent.mkdir(parents=True, exist_ok=True)
     save_file(

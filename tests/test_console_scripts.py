@@ -7,14 +7,14 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import REPO, TINY_REPO_ID, tiny_train_args
+from conftest import REPO, TINY_REPO_ID, TORCH_THREADS, tiny_train_args
 from safetensors import safe_open
 
 from lerobot_flowpolicies.registry import POLICY_TYPES
 from lerobot_flowpolicies.study.evaluation import lerobot_eval_command, read_eval_result
 
 BIN = Path(sys.executable).parent
-ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "SDL_VIDEODRIVER": "dummy", "OMP_NUM_THREADS": "2"}
+ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "SDL_VIDEODRIVER": "dummy", "OMP_NUM_THREADS": str(TORCH_THREADS)}
 pytestmark = pytest.mark.slow
 
 

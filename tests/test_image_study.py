@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import REPO
+from conftest import REPO, TORCH_THREADS
 
 pytestmark = pytest.mark.slow
 NFE = {"diffusion_ddpm100": 100, "diffusion_ddim10": 10, "flow_unet_k10": 10, "flow_unet_k1": 1}
@@ -25,7 +25,7 @@ def test_the_toy_image_study_trains_times_and_evaluates_every_setting(pusht_zarr
         f"--work={tmp_path / 'work'}",
         "--time-budget-s=60",
     ]
-    env = {**os.environ, "OMP_NUM_THREADS": "2"}
+    env = {**os.environ, "OMP_NUM_THREADS": str(TORCH_THREADS)}
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=800, cwd=REPO)
     assert proc.returncode == 0, f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
 
