@@ -74,6 +74,22 @@ def test_euler_from_a_later_time_steps_over_the_rest_of_the_interval():
     torch.testing.assert_close(x, torch.full((3, 2), 1.0))  # 2.0 over the half interval left
 
 
+def test_euler_with_a_start_time_per_sample_steps_each_over_its_own_interval():
+    calls = []
+
+    def velocity(x, t):
+        calls.append(t.tolist())
+        return x + t[:, None]  # depends on both, so that a wrong time or step size shows
+
+    x0 = torch.randn(2, 3)
+    x = euler(velocity, x0, 2, t_start=torch.tensor([0.0, 0.5]))
+    assert calls == [[0.0, 0.5], [0.5, 0.75]]
+    for i, start in enumerate([0.0, 0.5]):
+        torch.testing.assert_close(x[i : i + 1], euler(velocity, x0[i : i + 1], 2, t_start=start))
+    with pytest.raises(ValueError, match="t_start"):
+        euler(velocity, x0, 1, t_start=torch.tensor([0.0, 1.0]))
+
+
 def test_samplers_reject_zero_steps_and_a_start_outside_the_interval():
     with pytest.raises(ValueError, match="num_steps"):
         euler(lambda x, t: x, torch.zeros(1, 2), 0)

@@ -132,6 +132,35 @@ def test_chained_sampling_starts_each_chunk_of_an_episode_after_the_first_from_t
         assert dmd.diffusion.previous_chunk is None
 
 
+def test_a_chunk_after_a_stall_is_drawn_afresh_and_the_others_stay_chained():
+    """stall_distance: an env whose robot state moved less than it since the previous chunk draws the next from
+    fresh N(0, I) at t = 0 (not from the temperature-0.5 noise given); one that moved stays chained."""
+    policy = tiny_policy("flow_unet", num_inference_steps=1, chain_time=0.25, stall_distance=0.5)
+    policy.config.sampling_temperature = 0.5
+    model, steps = policy.diffusion, policy.config.n_action_steps
+    still = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
+    moved = still | {"observation.state": still["observation.state"] + torch.tensor([[0.0], [1.0]])}  # env 1 only
+    noise = [0.5 * torch.randn(2, HORIZON, 2) for _ in range(2)]
+    with torch.no_grad():
+        cond = [
+            model.encode_observations({key: torch.stack([a[key], b[key]], dim=1) for key in still})
+            for a, b in [(still, still), (still, moved)]
+        ]
+        first = noise[0] + model.velocity(noise[0], torch.zeros(2), cond[0])
+        for _ in range(steps):
+            policy.select_action(dict(still), noise=noise[0])
+        torch.manual_seed(5)
+        second = policy.select_action(dict(moved), noise=noise[1])
+        torch.manual_seed(5)
+        fresh = torch.randn(2, HORIZON, 2)
+        start = torch.stack([fresh[0], 0.75 * noise[1][1] + 0.25 * shifted_chunk(first, steps)[1]])
+        t0 = torch.tensor([0.0, 0.25])
+        expected = start + (1 - t0)[:, None, None] * model.velocity(start, t0, cond[1])
+        torch.testing.assert_close(second, expected[:, N_OBS - 1])
+        policy.reset()
+        assert model.previous_state is None and model.previous_chunk is None
+
+
 def test_meanflow_identity_holds_for_an_analytic_flow():
     """dz/dt = z: z_t = z_0 e^t, average velocity u(z, t, t_end) = z (e^h - 1) / h with h = t_end - t."""
     from lerobot_flowpolicies.flows import meanflow_target
@@ -230,6 +259,7 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("flow_unet", {"n_action_steps": 12}, "n_action_steps"),
         ("flow_unet", {"reflow_teacher_steps": 0}, "reflow_teacher_steps must be >= 1"),
         ("flow_unet", {"chain_time": 1.0}, r"chain_time must be in \[0, 1\)"),
+        ("flow_unet", {"stall_distance": -0.1}, "stall_distance must be >= 0"),
         ("flow_unet", {"reflow_pairs_path": "p", "reflow_teacher_path": "t"}, "Set one of"),
         ("dmd_unet", {"num_inference_steps": 2}, "one UNet call per chunk"),
         ("dmd_unet", {"dmd_time_min": 0.5, "dmd_time_max": 0.5}, "dmd_time_min < dmd_time_max"),

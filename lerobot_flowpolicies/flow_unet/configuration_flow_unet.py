@@ -36,6 +36,11 @@ class FlowUnetConfig(GenerativeUnetConfig):
             chunk's times, its last action repeated to fill the horizon), and its K Euler steps cover [t0, 1]:
             consecutive chunks keep to the mode the previous one chose (as Streaming Flow Policy and OFP start
             from the previous actions). A direct `predict_action_chunk` call is never chained.
+        stall_distance: restart after a stall, an inference-time option: d >= 0 (0, the default, turns it
+            off). A chunk `select_action` draws when the robot state (`observation.state`, normalised) has
+            moved less than d since the episode's previous chunk is drawn as an episode's first: from fresh
+            N(0, I) noise at time 0, unchained and at temperature 1, so that a policy holding its robot in
+            place draws a new plan.
 
     The teacher and the pairs table are opened where training first needs them, never when a config is
     parsed: a reflowed student loads and evaluates on any machine, from the Hub too, without either.
@@ -47,6 +52,7 @@ class FlowUnetConfig(GenerativeUnetConfig):
     reflow_teacher_steps: int = 10
     reflow_pairs_path: str | None = None
     chain_time: float = 0.0
+    stall_distance: float = 0.0
 
     def __post_init__(self):
         super().__post_init__()
@@ -58,5 +64,7 @@ class FlowUnetConfig(GenerativeUnetConfig):
             )
         if not 0.0 <= self.chain_time < 1.0:
             raise PolicyConfigError(f"chain_time must be in [0, 1), got {self.chain_time}")
+        if self.stall_distance < 0:
+            raise PolicyConfigError(f"stall_distance must be >= 0, got {self.stall_distance}")
         if self.reflow_teacher_steps < 1:
             raise PolicyConfigError(f"reflow_teacher_steps must be >= 1, got {self.reflow_teacher_steps}")

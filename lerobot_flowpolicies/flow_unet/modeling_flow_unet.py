@@ -5,18 +5,18 @@ x1 is the teacher's ODE solution from x0: online, or a pair drawn once, see `ref
 x_t = (1 - t) x0 + t x1, loss ||v(x_t, t | o) - (x1 - x0)||^2.
 Inference (Alg. 2): K Euler steps from x0 ~ N(0, T^2 I), T = `sampling_temperature` (1 by default); chained
 (`chain_time` t0 > 0, the chunks `select_action` draws in an episode), from (1 - t0) x0 + t0 (the previous chunk
-moved onto the new one's times) at time t0.
+moved onto the new one's times) at time t0; after a stall (`stall_distance`), from fresh N(0, I) at time 0.
 """
 
 import torch
-from lerobot.utils.constants import ACTION
+from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkModel, UnetChunkPolicy
 from lerobot_flowpolicies.common.reflow_pairs import ReflowPairs
 from lerobot_flowpolicies.common.teacher import load_teacher, off_tree
 from lerobot_flowpolicies.flow_unet.configuration_flow_unet import FlowUnetConfig
-from lerobot_flowpolicies.flows import couple, euler, linear_path, sample_time
+from lerobot_flowpolicies.flows import broadcast_time, couple, euler, linear_path, sample_time
 
 
 def shifted_chunk(chunk: Tensor, steps: int) -> Tensor:
@@ -27,15 +27,19 @@ def shifted_chunk(chunk: Tensor, steps: int) -> Tensor:
 
 
 class FlowUnetModel(UnetChunkModel):
-    """`previous_chunk`: the last chunk `select_action` drew, moved onto the next chunk's times
-    (`shifted_chunk`), kept when `chain_time` > 0 and cleared by the policy's `reset`; `chaining` is set while
-    `select_action` draws a chunk (a direct `predict_action_chunk` call is never chained)."""
+    """What `select_action` keeps between the chunks of an episode, cleared by the policy's `reset`:
+    `previous_chunk`, the last chunk drawn, moved onto the next chunk's times (`shifted_chunk`; with
+    `chain_time` > 0), and `previous_state`, the robot state (B, state_dim) it was drawn at (with
+    `stall_distance` > 0). `chaining` is set while `select_action` draws a chunk (a direct
+    `predict_action_chunk` call is never chained); `state` is the latest robot state of the chunk being drawn."""
 
     config: FlowUnetConfig
 
     def __init__(self, config: FlowUnetConfig):
         super().__init__(config)
         self.previous_chunk: Tensor | None = None
+        self.previous_state: Tensor | None = None
+        self.state: Tensor | None = None
         self.chaining = False
 
     @property
@@ -43,23 +47,51 @@ class FlowUnetModel(UnetChunkModel):
         """t0 of chained sampling (0: off): the config's `chain_time`."""
         return self.config.chain_time
 
+    @property
+    def stall_distance(self) -> float:
+        """The robot-state distance below which a chunk restarts from t = 0 (0: off): the config's."""
+        return self.config.stall_distance
+
+    def new_episode(self) -> None:
+        self.previous_chunk = self.previous_state = None
+
     def velocity(self, x: Tensor, t: Tensor, global_cond: Tensor) -> Tensor:
         """x (B, horizon, action_dim), t (B,), global_cond (B, D) -> velocity (B, horizon, action_dim)."""
         return self.unet(x, self.unet_time(t), global_cond=global_cond)
 
-    def solve(self, x0: Tensor, global_cond: Tensor, num_steps: int, t_start: float = 0.0) -> Tensor:
+    def solve(self, x0: Tensor, global_cond: Tensor, num_steps: int, t_start: float | Tensor = 0.0) -> Tensor:
         return euler(lambda x, t: self.velocity(x, t, global_cond), x0, num_steps, t_start=t_start)
+
+    def generate_actions(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        self.state = batch[OBS_STATE][:, -1]
+        return super().generate_actions(batch, noise=noise)
+
+    def stalled(self, x0: Tensor) -> Tensor:
+        """(B,) bool for the chunk drawn from x0 (B, horizon, action_dim): the robot state moved less than
+        `stall_distance` since the episode's previous chunk (all False when the option is off, outside
+        `select_action` or at an episode's first chunk)."""
+        previous = self.previous_state if self.chaining and self.stall_distance > 0 else None
+        if previous is None or previous.shape[0] != x0.shape[0]:
+            return torch.zeros(x0.shape[0], dtype=torch.bool, device=x0.device)
+        return (self.state - previous).norm(dim=-1) < self.stall_distance
 
     def conditional_sample(self, batch_size, global_cond=None, generator=None, noise=None) -> Tensor:
         x0 = self.prior_noise(batch_size, generator, noise)
-        chained = self.chaining and self.chain_time > 0
-        previous = self.previous_chunk if chained else None
-        t0 = self.chain_time if previous is not None and previous.shape == x0.shape else 0.0
-        if t0 > 0:  # not an episode's first chunk
-            x0, _ = linear_path(x0, previous, torch.full((batch_size,), t0, device=x0.device, dtype=x0.dtype))
+        t0 = torch.zeros(batch_size, device=x0.device, dtype=x0.dtype)
+        previous = self.previous_chunk if self.chaining and self.chain_time > 0 else None
+        if previous is not None and previous.shape == x0.shape:  # not an episode's first chunk
+            t0 += self.chain_time
+        stalled = self.stalled(x0)
+        if stalled.any():  # drawn as an episode's first chunk, from N(0, I)
+            fresh = torch.randn(x0.shape, dtype=x0.dtype, device=x0.device, generator=generator)
+            x0 = torch.where(broadcast_time(stalled, x0), fresh, x0)
+            t0 = t0.masked_fill(stalled, 0.0)
+        if previous is not None and bool((t0 > 0).any()):
+            x0, _ = linear_path(x0, previous, t0)
         actions = self.solve(x0, global_cond, self.config.num_inference_steps, t_start=t0)
-        if chained:
-            self.previous_chunk = shifted_chunk(actions, self.config.n_action_steps)
+        if self.chaining:
+            self.previous_chunk = shifted_chunk(actions, self.config.n_action_steps) if self.chain_time > 0 else None
+            self.previous_state = self.state if self.stall_distance > 0 else None
         return actions
 
     def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
@@ -104,9 +136,9 @@ class FlowUnetPolicy(UnetChunkPolicy):
     model_class = FlowUnetModel
 
     def reset(self):
-        """LeRobot's (observation and action queues), and chained sampling's previous chunk: a new episode."""
+        """LeRobot's (observation and action queues), and the chunk and state kept between chunks: a new episode."""
         super().reset()
-        self.diffusion.previous_chunk = None
+        self.diffusion.new_episode()
 
     def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         """LeRobot's; a chunk it draws is chained to the episode's previous one (`chain_time`), as it follows

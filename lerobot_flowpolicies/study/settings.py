@@ -94,6 +94,16 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         f"flow_unet_reflow_warm_k1_chained{t}": ("flow_unet_reflow_warm", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.25, 0.5, 0.75)
     },
+    # restart after a stall (flow_unet's stall_distance, in the normalised robot state: on Push-T 0.02 is about
+    # 5 px of the agent's 512): the chained student's chunk after one in which its agent barely moved is drawn
+    # afresh, at temperature 1 from t = 0
+    **{
+        f"flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall{d}": (
+            "flow_unet_reflow_warm",
+            {"num_inference_steps": 1, "sampling_temperature": 0.5, "chain_time": 0.25, "stall_distance": d},
+        )
+        for d in (0.02, 0.04, 0.08, 0.16)
+    },
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": (
         "flow_unet_reflow_warm",
         {"num_inference_steps": 1, "sampling_temperature": 0.75, "chain_time": 0.25},
@@ -114,8 +124,9 @@ SETTINGS: dict[str, tuple[str, dict]] = {
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
 # 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
 # flow at 1, 2, 4 and 10 steps, the one-step finalists (the warm-started student at temperatures 1 to 0, the
-# cold reflow student, MeanFlow), the shortcut model, the distribution-matching student and chained sampling's
-# best t0 on the 100-episode screen for flow_unet at one call and for the student at each temperature
+# cold reflow student, MeanFlow), the shortcut model, the distribution-matching student, chained sampling's
+# best t0 on the 100-episode screen for flow_unet at one call and for the student at each temperature, and the
+# chained student's best stall distance on that screen
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
 LARGE_EVAL = (
@@ -143,6 +154,7 @@ LARGE_EVAL = (
     "flow_unet_k1_chained0.75",
     "flow_unet_reflow_warm_k1_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
     "shortcut_unet_k1",
     "shortcut_unet_k1_temperature0.5",
     "shortcut_unet_k2",
@@ -227,9 +239,10 @@ SHIPPED_DEFAULTS: dict[str, tuple[str, str]] = {
         "had more successes there but a lower reward",
     ),
     "flow_unet_reflow_warm": (
-        "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
+        "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
         "one call at temperature 0.5, each chunk after an episode's first started at t0 = 0.25 from the previous "
-        "chunk (chained sampling): the most successes of its settings on the screen",
+        "chunk (chained sampling), and drawn afresh where the agent moved less than 0.08 (normalised) since the "
+        "previous chunk: the most successes of its settings on the screen",
     ),
 }
 
