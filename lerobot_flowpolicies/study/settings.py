@@ -171,6 +171,7 @@ SEEDED = {
     "flow_unet_reflow_warm": (
         "flow_unet_reflow_warm_k1_temperature0.5",
         "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
+        "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
     ),
 }
 
@@ -202,7 +203,8 @@ SETTINGS.update(
 # checkpoint alone (no learning curve), from the shipped copy where the study's own is gone
 FINAL_ONLY = tuple(setting for setting in SETTINGS if "_chained" in setting)
 
-# the one-call finalist's other seeds on 500 episodes too: the chained student and the student it changes
+# the one-call finalist's other seeds on 500 episodes too: the chained student (with and without the stall
+# restart) and the student it changes
 SEEDED_LARGE_EVAL = tuple(
     seeded_setting(setting, seed) for setting in SEEDED["flow_unet_reflow_warm"] for seed in EXTRA_SEEDS
 )

@@ -165,19 +165,21 @@ def large_eval_table(results: dict[str, dict], results_dir: Path) -> list[str]:
 
 
 SCREEN_EPISODES = 100  # the first env seeds of a 500-episode evaluation: the 100-episode screen's
+# the one-call finalist's settings, repeated with each training seed -> the setting each changes
+CHAINED = "flow_unet_reflow_warm_k1_temperature0.5_chained0.25"
+FINALIST_CHANGES = {CHAINED: "flow_unet_reflow_warm_k1_temperature0.5", f"{CHAINED}_stall0.08": CHAINED}
 # settings chosen on the screen -> the setting each changes; both, and DDPM-100, compared on the env seeds the
 # screen did not use
 CHOSEN_ON_SCREEN = {
     "flow_unet_reflow_warm_k1_temperature0.5": "flow_unet_reflow_warm_k1",
     "dmd_unet_k1_temperature0.5": "flow_unet_reflow_warm_k1_temperature0.5",
-    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25": "flow_unet_reflow_warm_k1_temperature0.5",
     "flow_unet_k1_chained0.75": "flow_unet_k1",
     "flow_unet_reflow_warm_k1_chained0.25": "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
+    **FINALIST_CHANGES,
     **{
-        seeded_setting("flow_unet_reflow_warm_k1_temperature0.5_chained0.25", seed): seeded_setting(
-            "flow_unet_reflow_warm_k1_temperature0.5", seed
-        )
+        seeded_setting(setting, seed): seeded_setting(changed, seed)
+        for setting, changed in FINALIST_CHANGES.items()
         for seed in EXTRA_SEEDS
     },
 }
