@@ -38,13 +38,19 @@ LEARNING_CURVES = (
 )
 # the report's 500-episode table: the settings of LARGE_EVAL but these, which details.md's alone holds
 DETAILS_ONLY_500 = (
+    "diffusion_ddim1",
+    "diffusion_ddim2",
     "flow_unet_k10_temperature0.5",
     "flow_unet_k1_temperature0.5",
+    "flow_unet_reflow_k1",
     "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_warm_k1_temperature0.25",
     "flow_unet_reflow_warm_k1_temperature0",
+    "shortcut_unet_k1",
     "shortcut_unet_k1_temperature0.5",
+    "shortcut_unet_k2",
     "dmd_unet_k1",
+    "dmd_unet_k1_temperature0.5",
     "flow_unet_reflow_warm_k1_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
     *SEEDED_LARGE_EVAL,
