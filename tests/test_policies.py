@@ -157,6 +157,17 @@ def test_a_chunk_after_a_stall_is_drawn_afresh_and_the_others_stay_chained():
         t0 = torch.tensor([0.0, 0.25])
         expected = start + (1 - t0)[:, None, None] * model.velocity(start, t0, cond[1])
         torch.testing.assert_close(second, expected[:, N_OBS - 1])
+        for _ in range(steps - 1):
+            policy.select_action(dict(moved), noise=noise[1])
+        torch.manual_seed(6)  # the next chunk: neither env moved since the last, both restart
+        third = policy.select_action(dict(moved), noise=noise[1])
+        torch.manual_seed(6)
+        fresh = torch.randn(2, HORIZON, 2)
+        cond = model.encode_observations({key: moved[key][:, None].expand(-1, N_OBS, -1) for key in moved})
+        torch.testing.assert_close(third, (fresh + model.velocity(fresh, torch.zeros(2), cond))[:, N_OBS - 1])
+        # a chunk asked for directly never restarts
+        direct = model.conditional_sample(2, global_cond=cond, noise=noise[1])
+        torch.testing.assert_close(direct, noise[1] + model.velocity(noise[1], torch.zeros(2), cond))
         policy.reset()
         assert model.previous_state is None and model.previous_chunk is None
 
@@ -260,6 +271,7 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("flow_unet", {"reflow_teacher_steps": 0}, "reflow_teacher_steps must be >= 1"),
         ("flow_unet", {"chain_time": 1.0}, r"chain_time must be in \[0, 1\)"),
         ("flow_unet", {"stall_distance": -0.1}, "stall_distance must be >= 0"),
+        ("flow_unet", {"stall_distance": float("nan")}, "stall_distance must be >= 0"),
         ("flow_unet", {"reflow_pairs_path": "p", "reflow_teacher_path": "t"}, "Set one of"),
         ("dmd_unet", {"num_inference_steps": 2}, "one UNet call per chunk"),
         ("dmd_unet", {"dmd_time_min": 0.5, "dmd_time_max": 0.5}, "dmd_time_min < dmd_time_max"),

@@ -255,11 +255,13 @@ def test_a_sampling_setting_added_after_training_is_evaluated_from_the_shipped_c
     pusht_study.evaluate("flow_unet_reflow_warm_k1", 5_000, 100, final=False)
     shipped = pusht_study.repo / "report/checkpoints/flow_unet_reflow_warm"
     assert f"--policy.path={shipped}" in commands[0]
-    # its config evaluates at temperature 0.5, chained, by default; this setting is the student as trained
+    # its config evaluates at temperature 0.5, chained, restarted after a stall, by default; this setting is the
+    # student as trained
     assert {
         "--policy.num_inference_steps=1",
         "--policy.sampling_temperature=1.0",
         "--policy.chain_time=0.0",
+        "--policy.stall_distance=0.0",
     } <= set(commands[0])
     recorded = json.loads(pusht_study.result_path("flow_unet_reflow_warm_k1", 5_000, 100).read_text())
     assert "--policy.path=report/checkpoints/flow_unet_reflow_warm " in recorded["command"]

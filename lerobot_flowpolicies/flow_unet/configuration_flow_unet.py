@@ -38,9 +38,9 @@ class FlowUnetConfig(GenerativeUnetConfig):
             from the previous actions). A direct `predict_action_chunk` call is never chained.
         stall_distance: restart after a stall, an inference-time option: d >= 0 (0, the default, turns it
             off). A chunk `select_action` draws when the robot state (`observation.state`, normalised) has
-            moved less than d since the episode's previous chunk is drawn as an episode's first: from fresh
-            N(0, I) noise at time 0, unchained and at temperature 1, so that a policy holding its robot in
-            place draws a new plan.
+            moved less than d since the episode's previous chunk is drawn unchained, from fresh N(0, I) noise
+            at time 0 (at temperature 1, whatever `sampling_temperature` is), so that a policy holding its robot
+            in place draws a new plan.
 
     The teacher and the pairs table are opened where training first needs them, never when a config is
     parsed: a reflowed student loads and evaluates on any machine, from the Hub too, without either.
@@ -64,7 +64,7 @@ class FlowUnetConfig(GenerativeUnetConfig):
             )
         if not 0.0 <= self.chain_time < 1.0:
             raise PolicyConfigError(f"chain_time must be in [0, 1), got {self.chain_time}")
-        if self.stall_distance < 0:
+        if not self.stall_distance >= 0:  # NaN too
             raise PolicyConfigError(f"stall_distance must be >= 0, got {self.stall_distance}")
         if self.reflow_teacher_steps < 1:
             raise PolicyConfigError(f"reflow_teacher_steps must be >= 1, got {self.reflow_teacher_steps}")

@@ -82,7 +82,7 @@ class FlowUnetModel(UnetChunkModel):
         if previous is not None and previous.shape == x0.shape:  # not an episode's first chunk
             t0 += self.chain_time
         stalled = self.stalled(x0)
-        if stalled.any():  # drawn as an episode's first chunk, from N(0, I)
+        if stalled.any():  # unchained, from fresh N(0, I) at t = 0 (at temperature 1, whatever the config's)
             fresh = torch.randn(x0.shape, dtype=x0.dtype, device=x0.device, generator=generator)
             x0 = torch.where(broadcast_time(stalled, x0), fresh, x0)
             t0 = t0.masked_fill(stalled, 0.0)
@@ -142,7 +142,7 @@ class FlowUnetPolicy(UnetChunkPolicy):
 
     def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         """LeRobot's; a chunk it draws is chained to the episode's previous one (`chain_time`), as it follows
-        `n_action_steps` executed actions."""
+        `n_action_steps` executed actions, or restarted from N(0, I) at t = 0 after a stall (`stall_distance`)."""
         self.diffusion.chaining = True
         try:
             return super().select_action(batch, noise=noise)

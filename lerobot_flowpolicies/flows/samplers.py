@@ -18,9 +18,10 @@ def _time_grid(num_steps: int, like: Tensor, t_start: float | Tensor = 0.0) -> T
     `t_start` is one start time for all or (B,) start times."""
     if num_steps < 1:
         raise ValueError(f"num_steps must be >= 1, got {num_steps}")
-    start = torch.as_tensor(t_start, device=like.device, dtype=like.dtype).expand(like.shape[0])
-    if not bool(((start >= 0) & (start < 1)).all()):
+    in_range = (t_start >= 0) & (t_start < 1)
+    if not (bool(in_range.all()) if isinstance(t_start, Tensor) else in_range):
         raise ValueError(f"t_start must be in [0, 1), got {t_start}")
+    start = torch.as_tensor(t_start, device=like.device, dtype=like.dtype).expand(like.shape[0])
     fraction = torch.linspace(0.0, 1.0, num_steps + 1, device=like.device, dtype=like.dtype)
     return start + (1 - start) * fraction[:, None]
 
