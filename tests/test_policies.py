@@ -172,6 +172,24 @@ def test_a_chunk_after_a_stall_is_drawn_afresh_and_the_others_stay_chained():
         assert model.previous_state is None and model.previous_chunk is None
 
 
+def test_the_stall_restart_works_without_chaining_too():
+    """Unchained (chain_time 0), a chunk after a stall is drawn from fresh N(0, I), not from the noise given."""
+    policy = tiny_policy("flow_unet", num_inference_steps=1, stall_distance=0.5)
+    steps = policy.config.n_action_steps
+    obs = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
+    noise = torch.zeros(2, HORIZON, 2)
+    with torch.no_grad():
+        first = [policy.select_action(dict(obs), noise=noise) for _ in range(steps)][0]
+        torch.manual_seed(3)
+        second = policy.select_action(dict(obs), noise=noise)
+        torch.manual_seed(3)
+        fresh = torch.randn(2, HORIZON, 2)
+        cond = policy.diffusion.encode_observations({k: v[:, None].expand(-1, N_OBS, -1) for k, v in obs.items()})
+        expected = fresh + policy.diffusion.velocity(fresh, torch.zeros(2), cond)
+    torch.testing.assert_close(second, expected[:, N_OBS - 1])
+    assert not torch.equal(second, first)
+
+
 def test_meanflow_identity_holds_for_an_analytic_flow():
     """dz/dt = z: z_t = z_0 e^t, average velocity u(z, t, t_end) = z (e^h - 1) / h with h = t_end - t."""
     from lerobot_flowpolicies.flows import meanflow_target

@@ -66,28 +66,26 @@ class FlowUnetModel(UnetChunkModel):
         self.state = batch[OBS_STATE][:, -1]
         return super().generate_actions(batch, noise=noise)
 
-    def stalled(self, x0: Tensor) -> Tensor:
+    def stalled(self, x0: Tensor) -> Tensor | None:
         """(B,) bool for the chunk drawn from x0 (B, horizon, action_dim): the robot state moved less than
-        `stall_distance` since the episode's previous chunk (all False when the option is off, outside
-        `select_action` or at an episode's first chunk)."""
+        `stall_distance` since the episode's previous chunk; None when the option is off, outside
+        `select_action` or at an episode's first chunk."""
         previous = self.previous_state if self.chaining and self.stall_distance > 0 else None
         if previous is None or previous.shape[0] != x0.shape[0]:
-            return torch.zeros(x0.shape[0], dtype=torch.bool, device=x0.device)
+            return None
         return (self.state - previous).norm(dim=-1) < self.stall_distance
 
     def conditional_sample(self, batch_size, global_cond=None, generator=None, noise=None) -> Tensor:
         x0 = self.prior_noise(batch_size, generator, noise)
-        t0 = torch.zeros(batch_size, device=x0.device, dtype=x0.dtype)
         previous = self.previous_chunk if self.chaining and self.chain_time > 0 else None
-        if previous is not None and previous.shape == x0.shape:  # not an episode's first chunk
-            t0 += self.chain_time
+        t0: float | Tensor = self.chain_time if previous is not None and previous.shape == x0.shape else 0.0
         stalled = self.stalled(x0)
-        if stalled.any():  # unchained, from fresh N(0, I) at t = 0 (at temperature 1, whatever the config's)
+        if stalled is not None and stalled.any():  # unchained, fresh N(0, I) at t = 0 (temperature 1, whatever T)
             fresh = torch.randn(x0.shape, dtype=x0.dtype, device=x0.device, generator=generator)
             x0 = torch.where(broadcast_time(stalled, x0), fresh, x0)
-            t0 = t0.masked_fill(stalled, 0.0)
-        if previous is not None and bool((t0 > 0).any()):
-            x0, _ = linear_path(x0, previous, t0)
+            t0 = torch.full((batch_size,), t0, device=x0.device, dtype=x0.dtype).masked_fill(stalled, 0.0)
+        if previous is not None and (isinstance(t0, Tensor) or t0 > 0):  # not an episode's first chunk
+            x0, _ = linear_path(x0, previous, torch.as_tensor(t0, device=x0.device, dtype=x0.dtype).expand(batch_size))
         actions = self.solve(x0, global_cond, self.config.num_inference_steps, t_start=t0)
         if self.chaining:
             self.previous_chunk = shifted_chunk(actions, self.config.n_action_steps) if self.chain_time > 0 else None
