@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 from lerobot.configs.policies import PreTrainedConfig
 
+from lerobot_flowpolicies.consistency_unet.configuration_consistency_unet import ConsistencyUnetConfig
 from lerobot_flowpolicies.dmd_unet.configuration_dmd_unet import DmdUnetConfig
 from lerobot_flowpolicies.flow_unet.configuration_flow_unet import FlowUnetConfig
 from lerobot_flowpolicies.meanflow_unet.configuration_meanflow_unet import MeanflowUnetConfig
@@ -67,6 +68,15 @@ POLICY_TYPES: dict[str, PolicyType] = {
             "Distribution-matching distillation (DMD, Yin et al. 2024; OneDP, Wang et al. 2025): a one-step generator, "
             "started from a trained flow_unet, learns the teacher's action distribution from the difference between "
             "the teacher's denoiser and one fitted online to the generator's own samples; one UNet call per chunk.",
+            teacher_field="teacher_path",
+        ),
+        PolicyType(
+            "consistency_unet",
+            ConsistencyUnetConfig,
+            "Consistency distillation (CTM's local form, as in Consistency Policy, Prasad et al. 2024): a UNet told "
+            "where its step ends, started from a trained flow_unet, learns that a jump equals a short Euler step of "
+            "the flow_unet teacher followed by its own jump; one UNet call per chunk (or K with "
+            "`--policy.num_inference_steps=K`).",
             teacher_field="teacher_path",
         ),
     )

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from lerobot_flowpolicies.flows import (
+    consistency_target,
     couple,
     denoised,
     distribution_matching_direction,
@@ -17,6 +18,8 @@ from lerobot_flowpolicies.flows import (
     meanflow_sample,
     meanflow_target,
     ot_pairing,
+    pseudo_huber_loss,
+    sample_consistency_times,
     sample_meanflow_times,
     sample_shortcut_steps,
     sample_time,
@@ -272,3 +275,42 @@ def test_the_distribution_matching_loss_has_the_direction_as_its_gradient():
     x, direction = torch.randn(5, 3, 2, requires_grad=True), torch.randn(5, 3, 2)
     distribution_matching_loss(x, direction).backward()
     torch.testing.assert_close(x.grad, direction / x.numel())
+
+
+def test_the_consistency_target_is_the_teachers_step_then_the_students_jump():
+    """A teacher of constant velocity a and a student of constant jump b: the target is their time-weighted mean,
+    and the teacher's velocity alone where the jump is no longer than the teacher's step."""
+    z = torch.randn(4, 3, dtype=torch.float64)
+    t = torch.tensor([0.0, 0.2, 0.5, 0.7], dtype=torch.float64)
+    t_end = torch.tensor([1.0, 0.6, 0.55, 0.7], dtype=torch.float64)
+    a, b = 2.0, -1.0
+    calls = []
+    target = consistency_target(
+        lambda z_, s: torch.full_like(z_, a),
+        lambda z_, s, s_end: calls.append((z_, s)) or torch.full_like(z_, b),
+        z,
+        t,
+        t_end,
+        teacher_step=0.1,
+    )
+    expected = torch.tensor([(0.1 * a + 0.9 * b) / 1.0, (0.1 * a + 0.3 * b) / 0.4, a, a], dtype=torch.float64)
+    torch.testing.assert_close(target, expected[:, None].expand(4, 3))
+    z_u, u = calls[0]
+    torch.testing.assert_close(u, torch.tensor([0.1, 0.3, 0.55, 0.7], dtype=torch.float64))
+    torch.testing.assert_close(z_u, z + (u - t)[:, None] * a)  # the student jumps on from the teacher's step
+
+
+def test_pseudo_huber_loss_is_near_the_rms_error_above_c_and_masks():
+    prediction, target = torch.zeros(2, 2, 1), torch.tensor([[[3.0], [3.0]], [[1.0], [0.0]]])
+    c = 1e-4
+    assert float(pseudo_huber_loss(prediction, target, c)) == pytest.approx((3 + 0.5**0.5) / 2, abs=1e-3)
+    mask = torch.tensor([[[1.0], [1.0]], [[1.0], [0.0]]])
+    assert float(pseudo_huber_loss(prediction, target, c, mask)) == pytest.approx((3 + 1) / 2, abs=1e-3)
+    small = torch.full((1, 4), 1e-3, dtype=torch.float64)  # well below c: half the squared error
+    assert float(pseudo_huber_loss(torch.zeros_like(small), small, 1.0)) == pytest.approx(1e-6 / 2, rel=1e-3)
+
+
+def test_consistency_times_end_after_they_start():
+    t, t_end = sample_consistency_times(10_000, generator=torch.Generator().manual_seed(0))
+    assert bool(((t >= 0) & (t <= t_end) & (t_end <= 1)).all())
+    assert float(t.mean()) == pytest.approx(0.5, abs=0.02) and float(t_end.mean()) == pytest.approx(0.75, abs=0.02)

@@ -19,11 +19,11 @@ from policy_helpers import (
     trainable_policy,
 )
 
+from lerobot_flowpolicies.common.chained_sampling import shifted_chunk
 from lerobot_flowpolicies.common.configuration_unet_policy import PolicyConfigError
 from lerobot_flowpolicies.common.model_card import make_model_card
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
 from lerobot_flowpolicies.common.reflow_pairs import save_reflow_pairs
-from lerobot_flowpolicies.flow_unet.modeling_flow_unet import shifted_chunk
 from lerobot_flowpolicies.flows import euler
 from lerobot_flowpolicies.registry import POLICY_TYPES
 
@@ -106,8 +106,17 @@ def test_the_sampling_temperature_scales_the_prior_noise(policy_type):
         tiny_config(policy_type, sampling_temperature=-1.0)
 
 
-def test_chained_sampling_starts_each_chunk_of_an_episode_after_the_first_from_the_previous_one():
-    policy = tiny_policy("flow_unet", num_inference_steps=1, chain_time=0.25)
+def jump(model, x: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+    """The velocity of a one-step sampler's step from time t (B,) to 1: a flow's Euler step, or an average-velocity
+    network's jump."""
+    if hasattr(model, "velocity"):
+        return model.velocity(x, t, cond)
+    return model.average_velocity(x, t, torch.ones_like(t), cond)
+
+
+@pytest.mark.parametrize("policy_type", ["flow_unet", "consistency_unet"])
+def test_chained_sampling_starts_each_chunk_of_an_episode_after_the_first_from_the_previous_one(policy_type):
+    policy = tiny_policy(policy_type, num_inference_steps=1, chain_time=0.25)
     model, steps = policy.diffusion, policy.config.n_action_steps  # 4 of the horizon's 8
     chunk = torch.arange(HORIZON, dtype=torch.float32)[None, :, None].expand(2, -1, 2)
     torch.testing.assert_close(shifted_chunk(chunk, steps)[0, :, 0], torch.tensor([4.0, 5, 6, 7, 7, 7, 7, 7]))
@@ -115,15 +124,15 @@ def test_chained_sampling_starts_each_chunk_of_an_episode_after_the_first_from_t
     noise = [torch.randn(2, HORIZON, 2) for _ in range(3)]
     with torch.no_grad():
         cond = model.encode_observations({key: value[:, None].expand(-1, N_OBS, -1) for key, value in obs.items()})
-        first = noise[0] + model.velocity(noise[0], torch.zeros(2), cond)  # an episode's first chunk: from t = 0
+        first = noise[0] + jump(model, noise[0], torch.zeros(2), cond)  # an episode's first chunk: from t = 0
         x_t0 = 0.75 * noise[1] + 0.25 * shifted_chunk(first, steps)
-        second = x_t0 + 0.75 * model.velocity(x_t0, torch.full((2,), 0.25), cond)
+        second = x_t0 + 0.75 * jump(model, x_t0, torch.full((2,), 0.25), cond)
         executed = [policy.select_action(dict(obs), noise=noise[i // steps]) for i in range(2 * steps)]
         torch.testing.assert_close(executed[0], first[:, N_OBS - 1])
         torch.testing.assert_close(executed[steps], second[:, N_OBS - 1])  # the next chunk, chained
         # a chunk asked for directly is not chained, and a new episode starts from t = 0 again
         direct = model.conditional_sample(2, global_cond=cond, noise=noise[2])
-        torch.testing.assert_close(direct, noise[2] + model.velocity(noise[2], torch.zeros(2), cond))
+        torch.testing.assert_close(direct, noise[2] + jump(model, noise[2], torch.zeros(2), cond))
         policy.reset()
         assert model.previous_chunk is None
         torch.testing.assert_close(policy.select_action(dict(obs), noise=noise[2]), direct[:, N_OBS - 1])
@@ -132,10 +141,11 @@ def test_chained_sampling_starts_each_chunk_of_an_episode_after_the_first_from_t
         assert dmd.diffusion.previous_chunk is None
 
 
-def test_a_chunk_after_a_stall_is_drawn_afresh_and_the_others_stay_chained():
+@pytest.mark.parametrize("policy_type", ["flow_unet", "consistency_unet"])
+def test_a_chunk_after_a_stall_is_drawn_afresh_and_the_others_stay_chained(policy_type):
     """stall_distance: an env whose robot state moved less than it since the previous chunk draws the next from
     fresh N(0, I) at t = 0 (not from the temperature-0.5 noise given); one that moved stays chained."""
-    policy = tiny_policy("flow_unet", num_inference_steps=1, chain_time=0.25, stall_distance=0.5)
+    policy = tiny_policy(policy_type, num_inference_steps=1, chain_time=0.25, stall_distance=0.5)
     policy.config.sampling_temperature = 0.5
     model, steps = policy.diffusion, policy.config.n_action_steps
     still = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
@@ -146,7 +156,7 @@ def test_a_chunk_after_a_stall_is_drawn_afresh_and_the_others_stay_chained():
             model.encode_observations({key: torch.stack([a[key], b[key]], dim=1) for key in still})
             for a, b in [(still, still), (still, moved)]
         ]
-        first = noise[0] + model.velocity(noise[0], torch.zeros(2), cond[0])
+        first = noise[0] + jump(model, noise[0], torch.zeros(2), cond[0])
         for _ in range(steps):
             policy.select_action(dict(still), noise=noise[0])
         torch.manual_seed(5)
@@ -155,7 +165,7 @@ def test_a_chunk_after_a_stall_is_drawn_afresh_and_the_others_stay_chained():
         fresh = torch.randn(2, HORIZON, 2)
         start = torch.stack([fresh[0], 0.75 * noise[1][1] + 0.25 * shifted_chunk(first, steps)[1]])
         t0 = torch.tensor([0.0, 0.25])
-        expected = start + (1 - t0)[:, None, None] * model.velocity(start, t0, cond[1])
+        expected = start + (1 - t0)[:, None, None] * jump(model, start, t0, cond[1])
         torch.testing.assert_close(second, expected[:, N_OBS - 1])
         for _ in range(steps - 1):
             policy.select_action(dict(moved), noise=noise[1])
@@ -164,10 +174,10 @@ def test_a_chunk_after_a_stall_is_drawn_afresh_and_the_others_stay_chained():
         torch.manual_seed(6)
         fresh = torch.randn(2, HORIZON, 2)
         cond = model.encode_observations({key: moved[key][:, None].expand(-1, N_OBS, -1) for key in moved})
-        torch.testing.assert_close(third, (fresh + model.velocity(fresh, torch.zeros(2), cond))[:, N_OBS - 1])
+        torch.testing.assert_close(third, (fresh + jump(model, fresh, torch.zeros(2), cond))[:, N_OBS - 1])
         # a chunk asked for directly never restarts
         direct = model.conditional_sample(2, global_cond=cond, noise=noise[1])
-        torch.testing.assert_close(direct, noise[1] + model.velocity(noise[1], torch.zeros(2), cond))
+        torch.testing.assert_close(direct, noise[1] + jump(model, noise[1], torch.zeros(2), cond))
         policy.reset()
         assert model.previous_state is None and model.previous_chunk is None
 
@@ -294,6 +304,10 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("dmd_unet", {"num_inference_steps": 2}, "one UNet call per chunk"),
         ("dmd_unet", {"dmd_time_min": 0.5, "dmd_time_max": 0.5}, "dmd_time_min < dmd_time_max"),
         ("dmd_unet", {"fake_lr_scale": 0.0}, "fake_lr_scale must be > 0"),
+        ("consistency_unet", {"teacher_step": 0.0}, r"teacher_step must be in \(0, 1\]"),
+        ("consistency_unet", {"consistency_fraction": 0.0}, r"consistency_fraction must be in \(0, 1\]"),
+        ("consistency_unet", {"huber_c": float("nan")}, "huber_c must be > 0"),
+        ("consistency_unet", {"chain_time": -0.1}, r"chain_time must be in \[0, 1\)"),
     ],
 )
 def test_bad_configuration_fails_at_config_time(policy_type, overrides, message):
@@ -415,11 +429,11 @@ def test_every_registered_type_is_a_lerobot_diffusion_policy_with_our_model_and_
 
 
 @pytest.mark.parametrize("policy_type", [t for t in POLICY_TYPES if t not in ("regression_unet", "dmd_unet")])
-def test_training_times_follow_the_configured_law(policy_type):
+def test_training_times_follow_the_configured_law(policy_type, tmp_path):
     """time_distribution=logit_normal with its mean and std reaches every type that samples times."""
     one_bootstrap_row = {"bootstrap_fraction": 1 / 64} if policy_type == "shortcut_unet" else {}  # 63 rows from the law
     law = {"time_distribution": "logit_normal", "logit_normal_mean": 2.0, "logit_normal_std": 0.1}
-    policy = tiny_policy(policy_type, **law, **one_bootstrap_row)
+    policy = trainable_policy(policy_type, tmp_path, **law, **one_bootstrap_row)
     model, times = policy.diffusion, []
     if hasattr(model, "velocity"):
         network = model.velocity

@@ -15,7 +15,7 @@ from toy_flows.optimal_transport import (
     sample_plan,
     wasserstein,
 )
-from toy_flows.pipeline import generate
+from toy_flows.pipeline import generate, with_interval_input
 
 
 def test_sample_plan_is_a_permutation_and_lowers_cost():
@@ -98,7 +98,7 @@ def test_run_quick_writes_every_figure_and_the_table(tmp_path):
             str(tmp_path / "res"),
         ]
     )
-    methods = ("fm", "ot_minibatch", "ot_global", "reflow", "meanflow")
+    methods = ("fm", "ot_minibatch", "ot_global", "reflow", "meanflow", "consistency")
     expected = {f"{m}_{k}_steps.png" for m in methods for k in (1, 1000)} | {
         "ours_1_steps.png",
         "dmd_1_steps.png",
@@ -112,3 +112,12 @@ def test_run_quick_writes_every_figure_and_the_table(tmp_path):
     assert all(r["w2_fixed_x0"] > 0 and r["w1_fresh_noise"] > 0 for r in table)
     assert "| ours: OT generator (1 step) | 1 |" in (tmp_path / "res" / "toy_flows.md").read_text()
     assert results["floor"]["n"] == 500
+
+
+def test_a_consistency_student_starts_as_its_velocity_teacher_for_every_jump():
+    torch.manual_seed(0)
+    teacher = MLP(1)
+    student = with_interval_input(teacher)
+    z, t = torch.randn(8, 2), torch.rand(8)
+    for t_end in (t, torch.ones(8), (t + 1) / 2):
+        torch.testing.assert_close(student(z, t, t_end), teacher(z, t), rtol=0, atol=1e-6)

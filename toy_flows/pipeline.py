@@ -12,6 +12,7 @@ from torch import Tensor
 from tqdm import tqdm
 
 from lerobot_flowpolicies.flows import (
+    consistency_target,
     distribution_matching_direction,
     distribution_matching_loss,
     euler,
@@ -19,6 +20,8 @@ from lerobot_flowpolicies.flows import (
     meanflow_loss,
     meanflow_sample,
     meanflow_target,
+    pseudo_huber_loss,
+    sample_consistency_times,
     sample_meanflow_times,
     sample_time,
 )
@@ -197,6 +200,46 @@ def train_distribution_matching(
         for schedule in schedules:
             schedule.step()
     return generator, time.perf_counter() - start
+
+
+def with_interval_input(velocity: MLP) -> MLP:
+    """An average-velocity MLP u(z, t, t_end) equal to the velocity MLP `velocity`'s v(z, t) for every t_end: its
+    weights, and a zero weight on the new input t_end - t."""
+    model = MLP(2, hidden=velocity.net[0].out_features, depth=len(velocity.net) // 2, dim=velocity.net[-1].out_features)
+    state = velocity.state_dict()
+    first = state["net.0.weight"]
+    state["net.0.weight"] = torch.cat([first, torch.zeros(len(first), 1)], dim=1)
+    model.load_state_dict(state)
+    return model
+
+
+def train_consistency_distillation(
+    teacher: MLP,
+    data: ToyData,
+    cfg: TrainConfig,
+    teacher_step: float = 0.1,
+    consistency_fraction: float = 0.5,
+    huber_c: float = 0.00054,
+) -> tuple[MLP, float]:
+    """Consistency distillation (`flows.consistency`) of the flow-matching `teacher` (frozen) into u(z, t, t_end),
+    started as the teacher (`with_interval_input`): a `consistency_fraction` of each batch against the teacher's
+    Euler step of `teacher_step` followed by the student's own jump, the rest flow matching on independent pairs
+    (t_end = t), pseudo-Huber distance. Returns the student and the training wall time."""
+    student = with_interval_input(teacher)
+    teacher = copy.deepcopy(teacher).requires_grad_(False)
+    pairs = independent_pairs(data)
+
+    def loss(g):
+        x0, x1 = pairs(cfg.batch_size, g)
+        n = round(len(x0) * consistency_fraction)
+        t_jump, t_end_jump = sample_consistency_times(n, generator=g)
+        t_flow = sample_time(len(x0) - n, generator=g)
+        t, t_end = torch.cat([t_jump, t_flow]), torch.cat([t_end_jump, t_flow])
+        z, target = linear_path(x0, x1, t)
+        target = torch.cat([consistency_target(teacher, student, z[:n], t_jump, t_end_jump, teacher_step), target[n:]])
+        return pseudo_huber_loss(student(z, t, t_end), target, huber_c)
+
+    return student, _fit(student, loss, cfg, "consistency distillation")
 
 
 def _step(optimizer: torch.optim.Optimizer, loss: Tensor) -> None:

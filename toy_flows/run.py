@@ -10,6 +10,7 @@ Methods (all the same MLP, the same steps, batch size and learning rate):
   reflow        stage 3: fm's weights retrained on pairs (x0, fm's 100-step ODE solution from x0)
   meanflow      stage 4: MeanFlow (Alg. 3, jvp), one-step sampling (Alg. 4) and multi-step
   dmd           distribution-matching distillation of fm into a one-step generator (DMD, OneDP)
+  consistency   consistency distillation of fm (CTM's local form, Consistency Policy), 1 step and more
   ours          a one-step generator trained on fresh noise against re-solved OT pairs (pipeline.py)
 Writes figures to report/figures/toy_flows/ and the table to report/results/toy_flows.{md,json}.
 """
@@ -40,6 +41,7 @@ from toy_flows.pipeline import (  # noqa: E402
     generate,
     independent_pairs,
     minibatch_ot_pairs,
+    train_consistency_distillation,
     train_distribution_matching,
     train_flow_matching,
     train_meanflow,
@@ -203,6 +205,13 @@ def distribution_matching(teacher: Method, cfg: TrainConfig) -> Method:
     return Method("one_step", generator, teacher.train_s + seconds, "DMD from stage 1 (1 step)")
 
 
+def consistency_distillation(teacher: Method, data: ToyData, cfg: TrainConfig) -> Method:
+    """The flow `teacher` distilled into jumps u(z, t, t_end) by consistency distillation; its training time
+    includes the teacher's."""
+    student, seconds = train_consistency_distillation(teacher.model, data, cfg)
+    return Method("meanflow", student, teacher.train_s + seconds, "consistency distillation from stage 1")
+
+
 def ours_ot_generator(data: ToyData, cfg: TrainConfig) -> Method:
     """Our one-step generator, trained against re-solved OT plans (`pipeline.train_ot_generator`)."""
     model = new_model(0, cfg.seed)
@@ -290,6 +299,7 @@ def main(argv: list[str] | None = None) -> dict:
     methods["reflow"] = stage_3_reflow(methods["fm"].model, data, cfg)
     methods["meanflow"] = stage_4_meanflow(data, cfg)
     methods["dmd"] = distribution_matching(methods["fm"], cfg)
+    methods["consistency"] = consistency_distillation(methods["fm"], data, cfg)
     methods["ours"] = ours_ot_generator(data, cfg)
 
     curves, rows = evaluate_methods(methods, data, QUICK_NFE_GRID if args.quick else NFE_GRID, args.figures)

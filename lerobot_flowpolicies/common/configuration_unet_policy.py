@@ -103,3 +103,32 @@ class GenerativeUnetConfig(UnetPolicyConfig):
             "logit_normal_mean": self.logit_normal_mean,
             "logit_normal_std": self.logit_normal_std,
         }
+
+
+@dataclass
+class ChainedSamplingConfig(GenerativeUnetConfig):
+    """What a policy whose sampler can start part-way along its path adds (`common.chained_sampling`): two
+    inference-time options of the chunks `select_action` draws in an episode.
+
+    Args:
+        chain_time: chained sampling: t0 in [0, 1) (0, the default, turns it off). With t0 > 0, every chunk
+            `select_action` draws after an episode's first starts at time t0, from (1 - t0) noise + t0 (the
+            previous chunk moved `n_action_steps` earlier, onto the new chunk's times, its last action repeated
+            to fill the horizon), and its K steps cover [t0, 1]: consecutive chunks keep to the mode the previous
+            one chose (as Streaming Flow Policy and OFP start from the previous actions). A direct
+            `predict_action_chunk` call is never chained.
+        stall_distance: restart after a stall: d >= 0 (0, the default, turns it off). A chunk `select_action`
+            draws when the robot state (`observation.state`, normalised) has moved less than d since the
+            episode's previous chunk is drawn unchained, from fresh N(0, I) noise at time 0 (at temperature 1,
+            whatever `sampling_temperature` is), so that a policy holding its robot in place draws a new plan.
+    """
+
+    chain_time: float = 0.0
+    stall_distance: float = 0.0
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not 0.0 <= self.chain_time < 1.0:
+            raise PolicyConfigError(f"chain_time must be in [0, 1), got {self.chain_time}")
+        if not self.stall_distance >= 0:  # NaN too
+            raise PolicyConfigError(f"stall_distance must be >= 0, got {self.stall_distance}")

@@ -45,7 +45,11 @@ class AverageVelocityUnetModel(UnetChunkModel):
         times = torch.stack([self.unet_time(t), self.unet_time(t_end - t)], dim=-1)
         return self.unet(z, times, global_cond=global_cond)
 
+    def solve(self, x0: Tensor, global_cond: Tensor, num_steps: int, t_start: float | Tensor = 0.0) -> Tensor:
+        """`num_steps` equal jumps from x0 (B, horizon, action_dim) at time t_start (a float or (B,)) to 1."""
+        u = lambda z, t, t_end: self.average_velocity(z, t, t_end, global_cond)  # noqa: E731
+        return meanflow_sample(u, x0, num_steps, t_start=t_start)
+
     def conditional_sample(self, batch_size, global_cond=None, generator=None, noise=None) -> Tensor:
         x0 = self.prior_noise(batch_size, generator, noise)
-        u = lambda z, t, t_end: self.average_velocity(z, t, t_end, global_cond)  # noqa: E731
-        return meanflow_sample(u, x0, self.config.num_inference_steps)
+        return self.solve(x0, global_cond, self.config.num_inference_steps)

@@ -43,3 +43,14 @@ def load_teacher(
     teacher = policy_class.from_pretrained(path, config=config)
     teacher.requires_grad_(False)
     return teacher.eval()
+
+
+def training_teacher(
+    student: nn.Module, path: str | Path | None, policy_class: type[PreTrainedPolicy], config: PreTrainedConfig
+) -> PreTrainedPolicy:
+    """The frozen `policy_class` teacher at `path` (the config's `teacher_path`), loaded on `student`'s first call,
+    kept off its module tree and moved to its device; raises naming the flag where `path` is None."""
+    if path is None:
+        raise ValueError(f"{config.type} trains against a {policy_class.name} teacher: set --policy.teacher_path")
+    teacher = off_tree(student, "_teacher", lambda: load_teacher(path, policy_class, config))
+    return teacher.to(next(student.parameters()).device).eval()

@@ -24,7 +24,7 @@ import torch.nn.functional as F  # noqa: N812
 from lerobot.utils.constants import ACTION
 from torch import Tensor
 
-from lerobot_flowpolicies.common.teacher import load_teacher, off_tree
+from lerobot_flowpolicies.common.teacher import load_teacher, training_teacher
 from lerobot_flowpolicies.dmd_unet.configuration_dmd_unet import DmdUnetConfig
 from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetModel, FlowUnetPolicy
 from lerobot_flowpolicies.flows import (
@@ -76,12 +76,7 @@ class DmdUnetModel(FlowUnetModel):
 
     def teacher(self) -> FlowUnetPolicy:
         """The frozen `teacher_path` teacher, loaded on first use and moved to the generator's device."""
-        if self.config.teacher_path is None:
-            raise ValueError("dmd_unet trains against a flow_unet teacher: set --policy.teacher_path")
-        teacher = off_tree(
-            self, "_teacher", lambda: load_teacher(self.config.teacher_path, FlowUnetPolicy, self.config)
-        )
-        return teacher.to(next(self.parameters()).device).eval()
+        return training_teacher(self, self.config.teacher_path, FlowUnetPolicy, self.config)
 
     @torch.no_grad()
     def warm_start(self) -> None:

@@ -4,6 +4,7 @@ Convention, everywhere in this package: time runs from noise (t = 0) to data (t 
 Tensors are batched along dim 0 and may have any trailing shape: `(N, 2)` points or `(B, T, A)` chunks.
 """
 
+from lerobot_flowpolicies.flows.consistency import consistency_target, pseudo_huber_loss, sample_consistency_times
 from lerobot_flowpolicies.flows.couplings import COUPLINGS, couple, ot_pairing
 from lerobot_flowpolicies.flows.distribution_matching import (
     denoised,
@@ -20,6 +21,7 @@ __all__ = [
     "COUPLINGS",
     "TIME_DISTRIBUTIONS",
     "broadcast_time",
+    "consistency_target",
     "couple",
     "denoised",
     "distribution_matching_direction",
@@ -30,6 +32,8 @@ __all__ = [
     "meanflow_sample",
     "meanflow_target",
     "ot_pairing",
+    "pseudo_huber_loss",
+    "sample_consistency_times",
     "sample_meanflow_times",
     "sample_shortcut_steps",
     "sample_time",

@@ -47,13 +47,18 @@ def euler(
 
 
 def meanflow_sample(
-    average_velocity: AverageVelocityFn, x0: Tensor, num_steps: int = 1, return_trajectory: bool = False
+    average_velocity: AverageVelocityFn,
+    x0: Tensor,
+    num_steps: int = 1,
+    return_trajectory: bool = False,
+    t_start: float | Tensor = 0.0,
 ) -> Tensor:
-    """MeanFlow sampling: z_{t_end} = z_t + (t_end - t) u(z_t, t, t_end) over `num_steps` equal intervals.
+    """MeanFlow sampling: z_{t_end} = z_t + (t_end - t) u(z_t, t, t_end) over `num_steps` equal intervals from
+    t = `t_start` (a float, or (B,) per-sample start times) to 1.
 
-    One step is the paper's Algorithm 2 (`x = e - u(e, 0, 1)` there, with time reversed).
+    One step from t = 0 is the paper's Algorithm 2 (`x = e - u(e, 0, 1)` there, with time reversed).
     """
-    grid = _time_grid(num_steps, x0)
+    grid = _time_grid(num_steps, x0, t_start)
     x, path = x0, [x0]
     for t, t_next in zip(grid[:-1], grid[1:], strict=True):
         x = x + broadcast_time(t_next - t, x) * average_velocity(x, t, t_next)

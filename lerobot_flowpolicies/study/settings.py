@@ -30,6 +30,14 @@ TRAININGS: dict[str, tuple[str, dict]] = {
             "generator_init_path": "report/checkpoints/flow_unet_reflow_warm",
         },
     ),
+    # consistency distillation from the same start and teacher as dmd_unet, for as many steps
+    "consistency_unet": (
+        "consistency_unet",
+        {
+            "teacher_path": "report/checkpoints/flow_unet",
+            "student_init_path": "report/checkpoints/flow_unet_reflow_warm",
+        },
+    ),
 }
 REFLOW_TEACHER = "flow_unet"
 # reflow run -> the fraction of the budget at which the teacher checkpoint is taken; a run that starts from
@@ -41,7 +49,7 @@ EQUAL_WALL: dict[str, tuple[str, str]] = {
     "meanflow_unet_equal_wall": ("diffusion_ddpm100", "meanflow_unet_k1"),
 }
 # runs that start from trained checkpoints and train for a number of steps of their own, not the budget
-OWN_STEPS: dict[str, int] = {"dmd_unet": 2000}
+OWN_STEPS: dict[str, int] = {"dmd_unet": 2000, "consistency_unet": 2000}
 # evaluated setting -> (training run, eval-time config overrides of the same checkpoint)
 SETTINGS: dict[str, tuple[str, dict]] = {
     "diffusion_ddpm100": ("diffusion", {"num_inference_steps": 100}),
@@ -80,6 +88,8 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "shortcut_unet_k1_temperature0.5": ("shortcut_unet", {"num_inference_steps": 1, "sampling_temperature": 0.5}),
     "dmd_unet_k1": ("dmd_unet", {}),
     "dmd_unet_k1_temperature0.5": ("dmd_unet", {"sampling_temperature": 0.5}),
+    **{f"consistency_unet_k{k}": ("consistency_unet", {"num_inference_steps": k}) for k in (1, 2)},
+    "consistency_unet_k1_temperature0.5": ("consistency_unet", {"sampling_temperature": 0.5}),
     # chained sampling (flow_unet's chain_time t0): each chunk after an episode's first starts at
     # time t0 from the previous chunk moved onto its times, for the one-call student at temperatures 0.5, 0.75 and
     # 1 and for flow_unet at one call
@@ -120,11 +130,17 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         f"flow_unet_k1_chained{t}": ("flow_unet", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.25, 0.5, 0.75, 0.9)
     },
+    # chained sampling of the consistency student at one call: its jump u(z, t0, 1) from the chained start
+    **{
+        f"consistency_unet_k1_chained{t}": ("consistency_unet", {"num_inference_steps": 1, "chain_time": t})
+        for t in (0.25, 0.5, 0.75)
+    },
 }
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
 # 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
 # flow at 1, 2, 4 and 10 steps, the one-step finalists (the warm-started student at temperatures 1 to 0, the
-# cold reflow student, MeanFlow), the shortcut model, the distribution-matching student, chained sampling's
+# cold reflow student, MeanFlow), the shortcut model, the distribution-matching and consistency students (the
+# latter's best one-call setting on the screen, and two calls), chained sampling's
 # best t0 on the 100-episode screen for flow_unet at one call and for the student at each temperature, and the
 # chained student's best stall distance on that screen
 LARGE_EVAL_EPISODES = 500
@@ -150,6 +166,8 @@ LARGE_EVAL = (
     "meanflow_unet_k1",
     "dmd_unet_k1",
     "dmd_unet_k1_temperature0.5",
+    "consistency_unet_k1",
+    "consistency_unet_k2",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
     "flow_unet_k1_chained0.75",
     "flow_unet_reflow_warm_k1_chained0.25",

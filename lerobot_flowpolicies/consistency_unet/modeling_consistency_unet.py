@@ -1,0 +1,110 @@
+"""Consistency distillation of a `flow_unet` teacher into a UNet told where its step ends (CTM's local form).
+
+The student is `AverageVelocityUnetModel`'s network u(z, t, t_end), sampled in K equal jumps (one UNet call per
+jump). Its weights start as a `flow_unet` checkpoint's (`student_init_path`, else the teacher's), with the new
+input for the jump's length at zero: its first jumps are Euler steps of that checkpoint's velocity. Each
+training step, on a batch of B chunks x1 with noise x0 and z = (1 - t) x0 + t x1:
+
+    the first round(B * consistency_fraction) samples: t ~ U[0, 1), t_end ~ U[t, 1], target the teacher's Euler
+        step of length teacher_step followed by the student's own jump to t_end (`flows.consistency`);
+    the others: t from `time_distribution`, t_end = t, target x1 - x0 (flow matching: the teacher-free part);
+    loss: pseudo-Huber distance between u(z, t, t_end) and the targets, in one UNet call.
+
+The teacher sees the observation through its own frozen encoder. The targets are built with the trained weights
+(no EMA, as LeRobot's diffusion training keeps none). Inference: K equal jumps from noise to data, or, chained
+(`chain_time` t0), over [t0, 1] from the previous chunk (`common.chained_sampling`).
+"""
+
+import torch
+from lerobot.utils.constants import ACTION
+from torch import Tensor, nn
+
+from lerobot_flowpolicies.common.chained_sampling import ChainedSamplingModel, ChainedSamplingPolicy
+from lerobot_flowpolicies.common.modeling_average_velocity_unet import AverageVelocityUnetModel
+from lerobot_flowpolicies.common.teacher import load_teacher, training_teacher
+from lerobot_flowpolicies.consistency_unet.configuration_consistency_unet import ConsistencyUnetConfig
+from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
+from lerobot_flowpolicies.flows import (
+    consistency_target,
+    linear_path,
+    pseudo_huber_loss,
+    sample_consistency_times,
+    sample_time,
+)
+
+TIME_ENCODER = "unet.diffusion_step_encoder."
+
+
+class ConsistencyUnetModel(ChainedSamplingModel, AverageVelocityUnetModel):
+    config: ConsistencyUnetConfig
+
+    def __init__(self, config: ConsistencyUnetConfig):
+        super().__init__(config)
+        # set once the student holds its starting weights; saved, so that a resumed run keeps its own
+        self.register_buffer("warm_started", torch.tensor(False))
+
+    def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
+        self.warm_start()
+        config = self.config
+        global_cond = self.encode_observations(batch)
+        x1 = batch[ACTION]
+        x0 = torch.randn_like(x1)
+        n = round(x1.shape[0] * config.consistency_fraction)
+        t_jump, t_end_jump = sample_consistency_times(n, device=x1.device)
+        t_flow = sample_time(x1.shape[0] - n, **config.time_law, device=x1.device)
+        t, t_end = torch.cat([t_jump, t_flow]), torch.cat([t_end_jump, t_flow])
+        z, target = linear_path(x0, x1, t)
+        teacher = self.teacher().diffusion
+        with torch.no_grad():
+            teacher_cond = teacher.encode_observations(batch)[:n]
+        target = target.clone()
+        target[:n] = consistency_target(
+            lambda z_, s: teacher.velocity(z_, s, teacher_cond),
+            lambda z_, s, s_end: self.average_velocity(z_, s, s_end, global_cond[:n].detach()),
+            z[:n],
+            t_jump,
+            t_end_jump,
+            config.teacher_step,
+        )
+        prediction = self.average_velocity(z, t, t_end, global_cond)
+        return pseudo_huber_loss(prediction, target, config.huber_c, self.padding_mask(batch))
+
+    def teacher(self) -> FlowUnetPolicy:
+        """The frozen `teacher_path` teacher, loaded on first use and moved to the student's device."""
+        return training_teacher(self, self.config.teacher_path, FlowUnetPolicy, self.config)
+
+    @torch.no_grad()
+    def warm_start(self) -> None:
+        """Once per run, before its first step: the student takes the weights of `student_init_path` (else the
+        teacher's), its time encoder the checkpoint's, and the encoder of the jump's length outputs zero. Copied
+        in place, so the optimizer built before keeps its parameters."""
+        if self.warm_started:
+            return
+        path = self.config.student_init_path
+        init = self.teacher() if path is None else load_teacher(path, FlowUnetPolicy, self.config)
+        state = {
+            key.replace(TIME_ENCODER, TIME_ENCODER + "time.", 1): value
+            for key, value in init.diffusion.state_dict().items()
+        }
+        try:
+            missing, unexpected = self.load_state_dict(state, strict=False)
+        except RuntimeError as e:
+            raise ValueError(
+                f"The flow_unet checkpoint's network differs from the student's (down_dims, ...): {e}"
+            ) from e
+        if unexpected or any(not key.startswith((TIME_ENCODER + "interval.", "warm_started")) for key in missing):
+            raise ValueError(
+                f"Cannot start the student from its flow_unet checkpoint: missing {missing}, unexpected {unexpected}"
+            )
+        last = [
+            module for module in self.unet.diffusion_step_encoder.interval.modules() if isinstance(module, nn.Linear)
+        ][-1]
+        nn.init.zeros_(last.weight)
+        nn.init.zeros_(last.bias)
+        self.warm_started.fill_(True)
+
+
+class ConsistencyUnetPolicy(ChainedSamplingPolicy):
+    config_class = ConsistencyUnetConfig
+    name = "consistency_unet"
+    model_class = ConsistencyUnetModel
