@@ -46,6 +46,7 @@ TRAINING_ONLY = (  # config fields naming files
     "reflow_teacher_path",
     "teacher_path",
     "generator_init_path",
+    "student_init_path",
 )
 
 

@@ -39,6 +39,8 @@ TRAININGS: dict[str, tuple[str, dict]] = {
         },
     ),
 }
+# the same distillation for 5,000 steps: does the student keep gaining?
+TRAININGS["consistency_unet_long"] = TRAININGS["consistency_unet"]
 REFLOW_TEACHER = "flow_unet"
 # reflow run -> the fraction of the budget at which the teacher checkpoint is taken; a run that starts from
 # the teacher's weights trains for the rest of the budget, so that teacher and student steps add up to it
@@ -49,7 +51,7 @@ EQUAL_WALL: dict[str, tuple[str, str]] = {
     "meanflow_unet_equal_wall": ("diffusion_ddpm100", "meanflow_unet_k1"),
 }
 # runs that start from trained checkpoints and train for a number of steps of their own, not the budget
-OWN_STEPS: dict[str, int] = {"dmd_unet": 2000, "consistency_unet": 2000}
+OWN_STEPS: dict[str, int] = {"dmd_unet": 2000, "consistency_unet": 2000, "consistency_unet_long": 5000}
 # evaluated setting -> (training run, eval-time config overrides of the same checkpoint)
 SETTINGS: dict[str, tuple[str, dict]] = {
     "diffusion_ddpm100": ("diffusion", {"num_inference_steps": 100}),
@@ -133,15 +135,26 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     # chained sampling of the consistency student at one call: its jump u(z, t0, 1) from the chained start
     **{
         f"consistency_unet_k1_chained{t}": ("consistency_unet", {"num_inference_steps": 1, "chain_time": t})
-        for t in (0.25, 0.5, 0.75)
+        for t in (0.25, 0.5, 0.75, 0.9)
+    },
+    # and at the screen's best t0, restarted after a stall at the flow student's d
+    "consistency_unet_k1_chained0.75_stall0.08": (
+        "consistency_unet",
+        {"num_inference_steps": 1, "chain_time": 0.75, "stall_distance": 0.08},
+    ),
+    # the 5,000-step consistency student
+    **{f"consistency_unet_long_k{k}": ("consistency_unet_long", {"num_inference_steps": k}) for k in (1, 2)},
+    **{
+        f"consistency_unet_long_k1_chained{t}": ("consistency_unet_long", {"num_inference_steps": 1, "chain_time": t})
+        for t in (0.5, 0.75)
     },
 }
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
 # 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
 # flow at 1, 2, 4 and 10 steps, the one-step finalists (the warm-started student at temperatures 1 to 0, the
 # cold reflow student, MeanFlow), the shortcut model, the distribution-matching and consistency students (the
-# latter's best one-call setting on the screen, and two calls), chained sampling's
-# best t0 on the 100-episode screen for flow_unet at one call and for the student at each temperature, and the
+# latter's best one-call setting on the screen, and two calls), chained sampling's best t0 on the 100-episode
+# screen for flow_unet and the consistency student at one call and for the student at each temperature, and the
 # chained student's best stall distance on that screen
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
@@ -168,6 +181,7 @@ LARGE_EVAL = (
     "dmd_unet_k1_temperature0.5",
     "consistency_unet_k1",
     "consistency_unet_k2",
+    "consistency_unet_k1_chained0.75",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
     "flow_unet_k1_chained0.75",
     "flow_unet_reflow_warm_k1_chained0.25",

@@ -51,6 +51,9 @@ DETAILS_ONLY_500 = (
     "shortcut_unet_k2",
     "dmd_unet_k1",
     "dmd_unet_k1_temperature0.5",
+    "consistency_unet_k1",
+    "consistency_unet_k2",
+    "consistency_unet_k1_chained0.75",
     "flow_unet_reflow_warm_k1_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
     *SEEDED_LARGE_EVAL,
@@ -70,6 +73,7 @@ NFE_CURVES = {
     "flow_unet_reflow_warm (1 step)": ["flow_unet_reflow_warm_k1"],
     "meanflow_unet (1 step)": ["meanflow_unet_k1"],
     "shortcut_unet (K steps)": ["shortcut_unet_k1", "shortcut_unet_k2", "shortcut_unet_k4"],
+    "consistency_unet (K jumps)": ["consistency_unet_k1", "consistency_unet_k2"],
 }
 
 
@@ -180,6 +184,7 @@ CHOSEN_ON_SCREEN = {
     "flow_unet_reflow_warm_k1_temperature0.5": "flow_unet_reflow_warm_k1",
     "dmd_unet_k1_temperature0.5": "flow_unet_reflow_warm_k1_temperature0.5",
     "flow_unet_k1_chained0.75": "flow_unet_k1",
+    "consistency_unet_k1_chained0.75": "consistency_unet_k1",
     "flow_unet_reflow_warm_k1_chained0.25": "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
     **FINALIST_CHANGES,
@@ -274,7 +279,7 @@ def plot_nfe(finals: dict[str, dict], path: Path) -> None:
     """Success (with its 68% interval) and average max reward of the final checkpoints against NFE; each
     family's points are shifted by a few percent in NFE so that the one-step points stay apart."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for i, ((label, curve), marker) in enumerate(zip(NFE_CURVES.items(), "osD^v", strict=True)):
+    for i, ((label, curve), marker) in enumerate(zip(NFE_CURVES.items(), "osD^vP", strict=True)):
         points = [(nfe(s), finals[s]) for s in curve if s in finals]
         if not points:
             continue
