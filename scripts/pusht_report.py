@@ -4,7 +4,7 @@
 
 Writes report/results/pusht_table.md, pusht_paired.md, pusht_500.md (and pusht_500_summary.md, the report's
 rows of it), pusht_held_out.md (the settings chosen on the 100-episode screen, on the 400 env seeds of the 500
-it did not use), pusht_seeds.md, pusht_gifs.md (the
+it did not use; pusht_held_out_summary.md, the report's rows of it), pusht_seeds.md, pusht_gifs.md (the
 rollout GIFs, each with its episode's outcome and max reward) and pusht_gifs_summary.md (four of them), and
 the same tables into report/report.md and report/details.md wherever their markers of the same names stand,
 report/figures/pusht_learning_curves.png and pusht_nfe.png from whatever results exist. Success rate with the
@@ -28,6 +28,7 @@ import matplotlib.pyplot as plt
 from lerobot_flowpolicies.study.settings import LARGE_EVAL_PREFIX, SETTINGS, nfe
 from lerobot_flowpolicies.study.tables import (
     DETAILS_ONLY_500,
+    DETAILS_ONLY_HELD_OUT,
     FAR_OFF,
     LEARNING_CURVES,
     NEAR_MISS,
@@ -112,6 +113,7 @@ def main() -> None:
         "pusht_500": large_eval_table(large, RESULTS),
         "pusht_500_summary": large_eval_table({s: r for s, r in large.items() if s not in DETAILS_ONLY_500}, RESULTS),
         "pusht_held_out": held_out_table(large),
+        "pusht_held_out_summary": held_out_table({s: r for s, r in large.items() if s not in DETAILS_ONLY_HELD_OUT}),
         "pusht_seeds": seed_table(finals),
         "pusht_gifs": gallery + [gif_row(s, r) for s, r in finals.items() if r.get("gifs")],
         "pusht_gifs_summary": gallery + [gif_row(s, finals[s]) for s in SUMMARY_GIFS if s in finals],

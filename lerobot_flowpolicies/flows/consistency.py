@@ -22,6 +22,7 @@ import torch
 from torch import Tensor
 
 from lerobot_flowpolicies.flows.paths import broadcast_time
+from lerobot_flowpolicies.flows.reductions import per_sample_mean
 
 
 def sample_consistency_times(
@@ -64,10 +65,5 @@ def consistency_target(
 def pseudo_huber_loss(prediction: Tensor, target: Tensor, c: float, mask: Tensor | None = None) -> Tensor:
     """Mean over samples of sqrt(||prediction - target||^2 / n + c^2) - c, the squared distance a per-element
     mean over each sample's n elements (B, ...); `mask` (broadcastable, 1 = keep) leaves out padded elements."""
-    squared = (prediction - target).pow(2)
-    if mask is None:
-        mean = squared.flatten(1).mean(dim=1)
-    else:
-        mask = mask.expand_as(squared)
-        mean = (squared * mask).flatten(1).sum(dim=1) / mask.flatten(1).sum(dim=1).clamp_min(1)
+    mean = per_sample_mean((prediction - target).pow(2), mask)
     return ((mean + c**2).sqrt() - c).mean()

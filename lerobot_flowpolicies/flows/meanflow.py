@@ -17,6 +17,7 @@ import torch
 from torch import Tensor
 
 from lerobot_flowpolicies.flows.paths import broadcast_time
+from lerobot_flowpolicies.flows.reductions import per_sample_mean
 
 
 def meanflow_target(
@@ -70,12 +71,7 @@ def meanflow_loss(
     With power p > 0 each sample's error e is weighted by stopgrad(1 / (e + eps)^p) (paper, Sec. 4.3);
     p = 0 is plain mean squared error. `mask` (broadcastable to u, 1 = keep) leaves out padded elements.
     """
-    sq = (u - u_target).pow(2)
-    if mask is None:
-        err = sq.flatten(1).mean(dim=1)
-    else:
-        mask = mask.expand_as(sq)
-        err = (sq * mask).flatten(1).sum(dim=1) / mask.flatten(1).sum(dim=1).clamp_min(1)
+    err = per_sample_mean((u - u_target).pow(2), mask)
     if adaptive_weight_power > 0:
         err = err / (err.detach() + eps).pow(adaptive_weight_power)
     return err.mean()

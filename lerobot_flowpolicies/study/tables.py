@@ -40,6 +40,8 @@ LEARNING_CURVES = (
 DETAILS_ONLY_500 = (
     "diffusion_ddim1",
     "diffusion_ddim2",
+    "diffusion_ddim4",
+    "flow_unet_k1_chained0.75",
     "flow_unet_k10_temperature0.5",
     "flow_unet_k1_temperature0.5",
     "flow_unet_reflow_k1",
@@ -57,6 +59,12 @@ DETAILS_ONLY_500 = (
     "flow_unet_reflow_warm_k1_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
     *SEEDED_LARGE_EVAL,
+)
+# the report's held-out table: the settings of `CHOSEN_ON_SCREEN` but these, which details.md's alone holds
+DETAILS_ONLY_HELD_OUT = (
+    "flow_unet_k1_chained0.75",
+    "flow_unet_reflow_warm_k1_chained0.25",
+    "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
 )
 # the report's own GIFs: diffusion against regression, and the best flow policies at 10 calls and at one
 SUMMARY_GIFS = (REFERENCE, "regression_unet", "flow_unet_k10", "flow_unet_reflow_warm_k1_temperature0.5")
