@@ -18,7 +18,8 @@ from lerobot_flowpolicies.flows import (
     meanflow_sample,
     meanflow_target,
     ot_pairing,
-    pseudo_huber_loss,
+    per_sample_mean,
+    pseudo_huber,
     sample_consistency_times,
     sample_meanflow_times,
     sample_shortcut_steps,
@@ -278,36 +279,44 @@ def test_the_distribution_matching_loss_has_the_direction_as_its_gradient():
 
 
 def test_the_consistency_target_is_the_teachers_step_then_the_students_jump():
-    """A teacher of constant velocity a and a student of constant jump b: the target is their time-weighted mean,
-    and the teacher's velocity alone where the jump is no longer than the teacher's step."""
+    """A teacher v(z, s) = a (1 + s) and a student of constant jump b: the target is their time-weighted mean, the
+    teacher read at t and the student from u = min(t + step, t_end) to t_end; the teacher's velocity alone where
+    the jump is no longer than its step. No gradient reaches the target."""
     z = torch.randn(4, 3, dtype=torch.float64)
     t = torch.tensor([0.0, 0.2, 0.5, 0.7], dtype=torch.float64)
     t_end = torch.tensor([1.0, 0.6, 0.55, 0.7], dtype=torch.float64)
-    a, b = 2.0, -1.0
+    a, b = 2.0, torch.tensor(-1.0, dtype=torch.float64, requires_grad=True)
     calls = []
     target = consistency_target(
-        lambda z_, s: torch.full_like(z_, a),
-        lambda z_, s, s_end: calls.append((z_, s)) or torch.full_like(z_, b),
+        lambda z_, s: a * (1 + s)[:, None].expand_as(z_),
+        lambda z_, s, s_end: calls.append((z_, s, s_end)) or b * torch.ones_like(z_),
         z,
         t,
         t_end,
         teacher_step=0.1,
     )
-    expected = torch.tensor([(0.1 * a + 0.9 * b) / 1.0, (0.1 * a + 0.3 * b) / 0.4, a, a], dtype=torch.float64)
+    v = a * (1 + t)
+    expected = torch.stack([(0.1 * v[0] + 0.9 * b) / 1.0, (0.1 * v[1] + 0.3 * b) / 0.4, v[2], v[3]]).detach()
     torch.testing.assert_close(target, expected[:, None].expand(4, 3))
-    z_u, u = calls[0]
+    assert not target.requires_grad
+    z_u, u, u_end = calls[0]
     torch.testing.assert_close(u, torch.tensor([0.1, 0.3, 0.55, 0.7], dtype=torch.float64))
-    torch.testing.assert_close(z_u, z + (u - t)[:, None] * a)  # the student jumps on from the teacher's step
+    torch.testing.assert_close(u_end, t_end)
+    torch.testing.assert_close(z_u, z + ((u - t) * v)[:, None])  # the student jumps on from the teacher's step
 
 
-def test_pseudo_huber_loss_is_near_the_rms_error_above_c_and_masks():
-    prediction, target = torch.zeros(2, 2, 1), torch.tensor([[[3.0], [3.0]], [[1.0], [0.0]]])
-    c = 1e-4
-    assert float(pseudo_huber_loss(prediction, target, c)) == pytest.approx((3 + 0.5**0.5) / 2, abs=1e-3)
+def test_pseudo_huber_is_near_the_rms_error_above_c_and_half_the_squared_error_over_2c_below():
+    m = torch.tensor([9.0, 0.5, 1e-6], dtype=torch.float64)
+    out = pseudo_huber(m, 1e-4)
+    torch.testing.assert_close(out[:2], m[:2].sqrt(), atol=1e-3, rtol=0)
+    assert float(pseudo_huber(m[2:], 1.0)) == pytest.approx(1e-6 / 2, rel=1e-3)
+
+
+def test_per_sample_mean_leaves_out_masked_elements():
+    values = torch.tensor([[[3.0], [3.0]], [[1.0], [5.0]]])
+    torch.testing.assert_close(per_sample_mean(values), torch.tensor([3.0, 3.0]))
     mask = torch.tensor([[[1.0], [1.0]], [[1.0], [0.0]]])
-    assert float(pseudo_huber_loss(prediction, target, c, mask)) == pytest.approx((3 + 1) / 2, abs=1e-3)
-    small = torch.full((1, 4), 1e-3, dtype=torch.float64)  # well below c: half the squared error
-    assert float(pseudo_huber_loss(torch.zeros_like(small), small, 1.0)) == pytest.approx(1e-6 / 2, rel=1e-3)
+    torch.testing.assert_close(per_sample_mean(values, mask), torch.tensor([3.0, 1.0]))
 
 
 def test_consistency_times_end_after_they_start():

@@ -308,6 +308,7 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("consistency_unet", {"consistency_fraction": 0.0}, r"consistency_fraction must be in \(0, 1\]"),
         ("consistency_unet", {"huber_c": float("nan")}, "huber_c must be > 0"),
         ("consistency_unet", {"chain_time": -0.1}, r"chain_time must be in \[0, 1\)"),
+        ("consistency_unet", {"flow_matching_loss": "l1"}, "Unknown flow_matching_loss 'l1'"),
     ],
 )
 def test_bad_configuration_fails_at_config_time(policy_type, overrides, message):

@@ -20,7 +20,8 @@ from lerobot_flowpolicies.flows import (
     meanflow_loss,
     meanflow_sample,
     meanflow_target,
-    pseudo_huber_loss,
+    per_sample_mean,
+    pseudo_huber,
     sample_consistency_times,
     sample_meanflow_times,
     sample_time,
@@ -208,7 +209,7 @@ def with_interval_input(velocity: MLP) -> MLP:
     model = MLP(2, hidden=velocity.net[0].out_features, depth=len(velocity.net) // 2, dim=velocity.net[-1].out_features)
     state = velocity.state_dict()
     first = state["net.0.weight"]
-    state["net.0.weight"] = torch.cat([first, torch.zeros(len(first), 1)], dim=1)
+    state["net.0.weight"] = torch.cat([first, first.new_zeros(len(first), 1)], dim=1)
     model.load_state_dict(state)
     return model
 
@@ -224,7 +225,8 @@ def train_consistency_distillation(
     """Consistency distillation (`flows.consistency`) of the flow-matching `teacher` (frozen) into u(z, t, t_end),
     started as the teacher (`with_interval_input`): a `consistency_fraction` of each batch against the teacher's
     Euler step of `teacher_step` followed by the student's own jump, the rest flow matching on independent pairs
-    (t_end = t), pseudo-Huber distance. Returns the student and the training wall time."""
+    (t_end = t), pseudo-Huber distance on both (`consistency_unet`'s default). Returns the student and the
+    training wall time."""
     student = with_interval_input(teacher)
     teacher = copy.deepcopy(teacher).requires_grad_(False)
     pairs = independent_pairs(data)
@@ -237,7 +239,7 @@ def train_consistency_distillation(
         t, t_end = torch.cat([t_jump, t_flow]), torch.cat([t_end_jump, t_flow])
         z, target = linear_path(x0, x1, t)
         target = torch.cat([consistency_target(teacher, student, z[:n], t_jump, t_end_jump, teacher_step), target[n:]])
-        return pseudo_huber_loss(student(z, t, t_end), target, huber_c)
+        return pseudo_huber(per_sample_mean((student(z, t, t_end) - target).pow(2)), huber_c).mean()
 
     return student, _fit(student, loss, cfg, "consistency distillation")
 

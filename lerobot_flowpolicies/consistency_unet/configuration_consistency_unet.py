@@ -4,6 +4,8 @@ from lerobot.configs.policies import PreTrainedConfig
 
 from lerobot_flowpolicies.common.configuration_unet_policy import ChainedSamplingConfig, PolicyConfigError
 
+FLOW_MATCHING_LOSSES = ("pseudo_huber", "mse")
+
 
 @PreTrainedConfig.register_subclass("consistency_unet")
 @dataclass
@@ -23,6 +25,9 @@ class ConsistencyUnetConfig(ChainedSamplingConfig):
             (the empty jump u(z_t, t, t) against x1 - x0), Consistency Policy's auxiliary loss.
         huber_c: the pseudo-Huber distance's c, on the per-element mean squared error (improved consistency
             training's 0.00054 sqrt(d) on the norm of d elements).
+        flow_matching_loss: the flow-matching rows' distance: `pseudo_huber`, the consistency rows' own (about the
+            error's norm: it fits a median-like velocity where x1 - x0 varies given z_t, not its mean), or `mse`,
+            the squared error of flow matching (the conditional mean, as Consistency Policy's auxiliary loss).
         time_distribution, logit_normal_mean, logit_normal_std: the flow-matching samples' times.
         chain_time, stall_distance: chained sampling (a chunk's jumps over [t0, 1]) and restart after a stall
             (`ChainedSamplingConfig`).
@@ -34,6 +39,7 @@ class ConsistencyUnetConfig(ChainedSamplingConfig):
     teacher_step: float = 0.1
     consistency_fraction: float = 0.5
     huber_c: float = 0.00054
+    flow_matching_loss: str = "pseudo_huber"
 
     def __post_init__(self):
         super().__post_init__()
@@ -43,3 +49,7 @@ class ConsistencyUnetConfig(ChainedSamplingConfig):
             raise PolicyConfigError(f"consistency_fraction must be in (0, 1], got {self.consistency_fraction}")
         if not self.huber_c > 0:
             raise PolicyConfigError(f"huber_c must be > 0, got {self.huber_c}")
+        if self.flow_matching_loss not in FLOW_MATCHING_LOSSES:
+            raise PolicyConfigError(
+                f"Unknown flow_matching_loss {self.flow_matching_loss!r}; choose one of {FLOW_MATCHING_LOSSES}"
+            )

@@ -8,7 +8,8 @@ training step, on a batch of B chunks x1 with noise x0 and z = (1 - t) x0 + t x1
     the first round(B * consistency_fraction) samples: t ~ U[0, 1), t_end ~ U[t, 1], target the teacher's Euler
         step of length teacher_step followed by the student's own jump to t_end (`flows.consistency`);
     the others: t from `time_distribution`, t_end = t, target x1 - x0 (flow matching: the teacher-free part);
-    loss: pseudo-Huber distance between u(z, t, t_end) and the targets, in one UNet call.
+    loss: the pseudo-Huber distance between u(z, t, t_end) and the targets on the consistency rows, and
+        `flow_matching_loss` on the others, averaged over the batch, in one UNet call.
 
 The teacher sees the observation through its own frozen encoder. The targets are built with the trained weights
 (no EMA, as LeRobot's diffusion training keeps none). Inference: K equal jumps from noise to data, or, chained
@@ -27,7 +28,8 @@ from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
 from lerobot_flowpolicies.flows import (
     consistency_target,
     linear_path,
-    pseudo_huber_loss,
+    per_sample_mean,
+    pseudo_huber,
     sample_consistency_times,
     sample_time,
 )
@@ -49,7 +51,7 @@ class ConsistencyUnetModel(ChainedSamplingModel, AverageVelocityUnetModel):
         global_cond = self.encode_observations(batch)
         x1 = batch[ACTION]
         x0 = torch.randn_like(x1)
-        n = round(x1.shape[0] * config.consistency_fraction)
+        n = max(1, round(x1.shape[0] * config.consistency_fraction))
         t_jump, t_end_jump = sample_consistency_times(n, device=x1.device)
         t_flow = sample_time(x1.shape[0] - n, **config.time_law, device=x1.device)
         t, t_end = torch.cat([t_jump, t_flow]), torch.cat([t_end_jump, t_flow])
@@ -67,7 +69,11 @@ class ConsistencyUnetModel(ChainedSamplingModel, AverageVelocityUnetModel):
             config.teacher_step,
         )
         prediction = self.average_velocity(z, t, t_end, global_cond)
-        return pseudo_huber_loss(prediction, target, config.huber_c, self.padding_mask(batch))
+        mean_squared = per_sample_mean((prediction - target).pow(2), self.padding_mask(batch))
+        huber = torch.arange(x1.shape[0], device=x1.device) < n  # the consistency rows
+        if config.flow_matching_loss == "pseudo_huber":
+            huber = torch.ones_like(huber)
+        return torch.where(huber, pseudo_huber(mean_squared, config.huber_c), mean_squared).mean()
 
     def teacher(self) -> FlowUnetPolicy:
         """The frozen `teacher_path` teacher, loaded on first use and moved to the student's device."""

@@ -4,7 +4,7 @@ Convention, everywhere in this package: time runs from noise (t = 0) to data (t 
 Tensors are batched along dim 0 and may have any trailing shape: `(N, 2)` points or `(B, T, A)` chunks.
 """
 
-from lerobot_flowpolicies.flows.consistency import consistency_target, pseudo_huber_loss, sample_consistency_times
+from lerobot_flowpolicies.flows.consistency import consistency_target, pseudo_huber, sample_consistency_times
 from lerobot_flowpolicies.flows.couplings import COUPLINGS, couple, ot_pairing
 from lerobot_flowpolicies.flows.distribution_matching import (
     denoised,
@@ -13,6 +13,7 @@ from lerobot_flowpolicies.flows.distribution_matching import (
 )
 from lerobot_flowpolicies.flows.meanflow import meanflow_loss, meanflow_target
 from lerobot_flowpolicies.flows.paths import broadcast_time, linear_path
+from lerobot_flowpolicies.flows.reductions import per_sample_mean
 from lerobot_flowpolicies.flows.samplers import euler, meanflow_sample
 from lerobot_flowpolicies.flows.shortcut import sample_shortcut_steps, shortcut_target
 from lerobot_flowpolicies.flows.time_sampling import TIME_DISTRIBUTIONS, sample_meanflow_times, sample_time
@@ -32,7 +33,8 @@ __all__ = [
     "meanflow_sample",
     "meanflow_target",
     "ot_pairing",
-    "pseudo_huber_loss",
+    "per_sample_mean",
+    "pseudo_huber",
     "sample_consistency_times",
     "sample_meanflow_times",
     "sample_shortcut_steps",

@@ -12,8 +12,8 @@ with the right-hand side as a target without gradient. This is the shortcut mode
 first half step replaced by one Euler step of the teacher: an interval shorter than `teacher_step` is the
 teacher's velocity alone, and longer ones are built from it. Errors are compared as average velocities (the
 jump divided by its length) with the pseudo-Huber distance of improved consistency training (Song and Dhariwal
-2024). Unlike CTM, the two endpoints are not both carried on to t = 1 before they are compared, which would
-cost two more network calls per sample.
+2024), on each sample's mean squared error. Unlike CTM, the two endpoints are not both carried on to t = 1
+before they are compared, which would cost two more network calls per sample.
 """
 
 from collections.abc import Callable
@@ -22,7 +22,6 @@ import torch
 from torch import Tensor
 
 from lerobot_flowpolicies.flows.paths import broadcast_time
-from lerobot_flowpolicies.flows.reductions import per_sample_mean
 
 
 def sample_consistency_times(
@@ -62,8 +61,6 @@ def consistency_target(
         return torch.where(broadcast_time(length > 0, z), jump / broadcast_time(length.clamp_min(1e-12), z), v)
 
 
-def pseudo_huber_loss(prediction: Tensor, target: Tensor, c: float, mask: Tensor | None = None) -> Tensor:
-    """Mean over samples of sqrt(||prediction - target||^2 / n + c^2) - c, the squared distance a per-element
-    mean over each sample's n elements (B, ...); `mask` (broadcastable, 1 = keep) leaves out padded elements."""
-    mean = per_sample_mean((prediction - target).pow(2), mask)
-    return ((mean + c**2).sqrt() - c).mean()
+def pseudo_huber(mean_squared: Tensor, c: float) -> Tensor:
+    """sqrt(m + c^2) - c of per-sample mean squared errors m (B,): about m / (2c) below c^2, sqrt(m) above."""
+    return (mean_squared + c**2).sqrt() - c

@@ -39,8 +39,11 @@ TRAININGS: dict[str, tuple[str, dict]] = {
         },
     ),
 }
-# the same distillation for 5,000 steps: does the student keep gaining?
-TRAININGS["consistency_unet_long"] = TRAININGS["consistency_unet"]
+# the same with the squared error on its flow-matching rows (the mean velocity, not a median-like one)
+TRAININGS["consistency_unet_mse"] = (
+    "consistency_unet",
+    TRAININGS["consistency_unet"][1] | {"flow_matching_loss": "mse"},
+)
 REFLOW_TEACHER = "flow_unet"
 # reflow run -> the fraction of the budget at which the teacher checkpoint is taken; a run that starts from
 # the teacher's weights trains for the rest of the budget, so that teacher and student steps add up to it
@@ -51,7 +54,7 @@ EQUAL_WALL: dict[str, tuple[str, str]] = {
     "meanflow_unet_equal_wall": ("diffusion_ddpm100", "meanflow_unet_k1"),
 }
 # runs that start from trained checkpoints and train for a number of steps of their own, not the budget
-OWN_STEPS: dict[str, int] = {"dmd_unet": 2000, "consistency_unet": 2000, "consistency_unet_long": 5000}
+OWN_STEPS: dict[str, int] = {"dmd_unet": 2000, "consistency_unet": 2000, "consistency_unet_mse": 2000}
 # evaluated setting -> (training run, eval-time config overrides of the same checkpoint)
 SETTINGS: dict[str, tuple[str, dict]] = {
     "diffusion_ddpm100": ("diffusion", {"num_inference_steps": 100}),
@@ -142,10 +145,10 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         "consistency_unet",
         {"num_inference_steps": 1, "chain_time": 0.75, "stall_distance": 0.08},
     ),
-    # the 5,000-step consistency student
-    **{f"consistency_unet_long_k{k}": ("consistency_unet_long", {"num_inference_steps": k}) for k in (1, 2)},
+    # the consistency student with the squared error on its flow-matching rows
+    **{f"consistency_unet_mse_k{k}": ("consistency_unet_mse", {"num_inference_steps": k}) for k in (1, 2)},
     **{
-        f"consistency_unet_long_k1_chained{t}": ("consistency_unet_long", {"num_inference_steps": 1, "chain_time": t})
+        f"consistency_unet_mse_k1_chained{t}": ("consistency_unet_mse", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.5, 0.75)
     },
 }
