@@ -13,7 +13,14 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import nn
 
 # The fields a teacher's config must share with its student's for its actions to be the student's targets.
-TEACHER_MATCHING_FIELDS = ("horizon", "n_obs_steps", "input_features", "output_features", "normalization_mapping")
+TEACHER_MATCHING_FIELDS = (
+    "horizon",
+    "n_obs_steps",
+    "input_features",
+    "output_features",
+    "normalization_mapping",
+    "time_embedding_scale",
+)
 
 
 def off_tree[T](module: nn.Module, name: str, make: Callable[[], T]) -> T:
