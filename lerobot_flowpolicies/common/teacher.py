@@ -10,7 +10,7 @@ from pathlib import Path
 
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.pretrained import PreTrainedPolicy
-from torch import nn
+from torch import Tensor, nn
 
 # The fields a teacher's config must share with its student's for its actions to be the student's targets.
 TEACHER_MATCHING_FIELDS = (
@@ -53,11 +53,31 @@ def load_teacher(
 
 
 def training_teacher(
-    student: nn.Module, path: str | Path | None, policy_class: type[PreTrainedPolicy], config: PreTrainedConfig
+    student: nn.Module,
+    path: str | Path | None,
+    policy_class: type[PreTrainedPolicy],
+    config: PreTrainedConfig,
+    flag: str = "teacher_path",
 ) -> PreTrainedPolicy:
-    """The frozen `policy_class` teacher at `path` (the config's `teacher_path`), loaded on `student`'s first call,
-    kept off its module tree and moved to its device; raises naming the flag where `path` is None."""
+    """The frozen `policy_class` teacher at `path` (the config's field `flag`), loaded on `student`'s first call,
+    kept off its module tree (as `_teacher` for `teacher_path`, `_reflow_teacher` for `reflow_teacher_path`) and
+    moved to its device; raises naming the flag where `path` is None."""
     if path is None:
-        raise ValueError(f"{config.type} trains against a {policy_class.name} teacher: set --policy.teacher_path")
-    teacher = off_tree(student, "_teacher", lambda: load_teacher(path, policy_class, config))
+        raise ValueError(f"{config.type} trains against a {policy_class.name} teacher: set --policy.{flag}")
+    name = "_" + flag.removesuffix("_path")
+    teacher = off_tree(student, name, lambda: load_teacher(path, policy_class, config))
     return teacher.to(next(student.parameters()).device).eval()
+
+
+def load_start_weights(model: nn.Module, state: dict[str, Tensor], own: tuple[str, ...], role: str) -> None:
+    """Copy a trained checkpoint's `state` into `model` in place (its optimizer keeps its parameters); every key of
+    `model` outside the prefixes `own` (what the model adds to the checkpoint's network) must be in `state`, and
+    nothing else. Raises a ValueError naming the `role` ("student", "generator") where they differ."""
+    try:
+        missing, unexpected = model.load_state_dict(state, strict=False)
+    except RuntimeError as e:
+        raise ValueError(f"The flow_unet checkpoint's network differs from the {role}'s (down_dims, ...): {e}") from e
+    if unexpected or any(not key.startswith(own) for key in missing):
+        raise ValueError(
+            f"Cannot start the {role} from its flow_unet checkpoint: missing {missing}, unexpected {unexpected}"
+        )

@@ -22,7 +22,7 @@ from torch import Tensor, nn
 
 from lerobot_flowpolicies.common.chained_sampling import ChainedSamplingModel, ChainedSamplingPolicy
 from lerobot_flowpolicies.common.modeling_average_velocity_unet import AverageVelocityUnetModel
-from lerobot_flowpolicies.common.teacher import load_teacher, training_teacher
+from lerobot_flowpolicies.common.teacher import load_start_weights, load_teacher, training_teacher
 from lerobot_flowpolicies.consistency_unet.configuration_consistency_unet import ConsistencyUnetConfig
 from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
 from lerobot_flowpolicies.flows import (
@@ -62,7 +62,7 @@ class ConsistencyUnetModel(ChainedSamplingModel, AverageVelocityUnetModel):
         target = target.clone()
         target[:n] = consistency_target(
             lambda z_, s: teacher.velocity(z_, s, teacher_cond),
-            lambda z_, s, s_end: self.average_velocity(z_, s, s_end, global_cond[:n].detach()),
+            lambda z_, s, s_end: self.average_velocity(z_, s, s_end, global_cond[:n]),
             z[:n],
             t_jump,
             t_end_jump,
@@ -92,16 +92,7 @@ class ConsistencyUnetModel(ChainedSamplingModel, AverageVelocityUnetModel):
             key.replace(TIME_ENCODER, TIME_ENCODER + "time.", 1): value
             for key, value in init.diffusion.state_dict().items()
         }
-        try:
-            missing, unexpected = self.load_state_dict(state, strict=False)
-        except RuntimeError as e:
-            raise ValueError(
-                f"The flow_unet checkpoint's network differs from the student's (down_dims, ...): {e}"
-            ) from e
-        if unexpected or any(not key.startswith((TIME_ENCODER + "interval.", "warm_started")) for key in missing):
-            raise ValueError(
-                f"Cannot start the student from its flow_unet checkpoint: missing {missing}, unexpected {unexpected}"
-            )
+        load_start_weights(self, state, (TIME_ENCODER + "interval.", "warm_started"), "student")
         last = [
             module for module in self.unet.diffusion_step_encoder.interval.modules() if isinstance(module, nn.Linear)
         ][-1]

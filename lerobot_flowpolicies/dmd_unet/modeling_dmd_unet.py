@@ -24,7 +24,7 @@ import torch.nn.functional as F  # noqa: N812
 from lerobot.utils.constants import ACTION
 from torch import Tensor
 
-from lerobot_flowpolicies.common.teacher import load_teacher, training_teacher
+from lerobot_flowpolicies.common.teacher import load_start_weights, load_teacher, training_teacher
 from lerobot_flowpolicies.dmd_unet.configuration_dmd_unet import DmdUnetConfig
 from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetModel, FlowUnetPolicy
 from lerobot_flowpolicies.flows import (
@@ -89,15 +89,8 @@ class DmdUnetModel(FlowUnetModel):
         init = teacher
         if self.config.generator_init_path is not None:
             init = load_teacher(self.config.generator_init_path, FlowUnetPolicy, self.config).diffusion
-        try:
-            missing, unexpected = self.load_state_dict(init.state_dict(), strict=False)
-            self.fake_unet.load_state_dict(teacher.unet.state_dict())
-        except RuntimeError as e:
-            raise ValueError(f"The teacher's network differs from the generator's (down_dims, ...): {e}") from e
-        if unexpected or any(not key.startswith(("fake_unet.", "warm_started")) for key in missing):
-            raise ValueError(
-                f"Cannot start the generator from its flow_unet checkpoint: missing {missing}, unexpected {unexpected}"
-            )
+        load_start_weights(self, init.state_dict(), ("fake_unet.", "warm_started"), "generator")
+        load_start_weights(self.fake_unet, teacher.unet.state_dict(), (), "fake UNet")
         self.warm_started.fill_(True)
 
 

@@ -14,7 +14,7 @@ from torch import Tensor
 
 from lerobot_flowpolicies.common.chained_sampling import ChainedSamplingModel, ChainedSamplingPolicy
 from lerobot_flowpolicies.common.reflow_pairs import ReflowPairs
-from lerobot_flowpolicies.common.teacher import load_teacher, off_tree
+from lerobot_flowpolicies.common.teacher import off_tree, training_teacher
 from lerobot_flowpolicies.flow_unet.configuration_flow_unet import FlowUnetConfig
 from lerobot_flowpolicies.flows import couple, euler, linear_path, sample_time
 
@@ -59,10 +59,9 @@ class FlowUnetModel(ChainedSamplingModel):
 
     def reflow_teacher(self) -> "FlowUnetPolicy":
         """The frozen `reflow_teacher_path` teacher, loaded on first use and moved to the student's device."""
-        teacher = off_tree(
-            self, "_reflow_teacher", lambda: load_teacher(self.config.reflow_teacher_path, FlowUnetPolicy, self.config)
+        return training_teacher(
+            self, self.config.reflow_teacher_path, FlowUnetPolicy, self.config, "reflow_teacher_path"
         )
-        return teacher.to(next(self.parameters()).device).eval()
 
 
 class FlowUnetPolicy(ChainedSamplingPolicy):
