@@ -19,7 +19,7 @@ from policy_helpers import (
     trainable_policy,
 )
 
-from lerobot_flowpolicies.common.chained_sampling import shifted_chunk
+from lerobot_flowpolicies.common.chained_sampling import correlated_noise, shifted_chunk
 from lerobot_flowpolicies.common.configuration_unet_policy import PolicyConfigError
 from lerobot_flowpolicies.common.model_card import make_model_card
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
@@ -193,6 +193,60 @@ def test_a_chunk_after_a_stall_is_drawn_afresh_and_the_others_stay_chained(polic
         assert model.previous_state is None and model.previous_chunk is None
 
 
+def test_correlated_noise_keeps_the_shared_times_noise_and_its_law():
+    previous, fresh = torch.randn(2, 20_000, HORIZON, 1).unbind(0)
+    same = correlated_noise(previous, fresh, 1.0, 4)
+    torch.testing.assert_close(same, torch.cat([previous[:, 4:], fresh[:, 4:]], dim=1))
+    mixed = correlated_noise(previous, fresh, 0.6, 4)
+    torch.testing.assert_close(mixed[:, :4], 0.6 * previous[:, 4:] + 0.8 * fresh[:, :4])
+    assert torch.equal(correlated_noise(previous, fresh, 0.0, 4), fresh)
+    std = mixed.std(dim=0).flatten()  # each time's noise still N(0, 1): 20,000 draws, std's sd about 0.005
+    assert (std - 1).abs().max() < 0.03
+    shared_corr = (mixed[:, :4] * previous[:, 4:]).mean(dim=0)
+    assert (shared_corr - 0.6).abs().max() < 0.04
+
+
+@pytest.mark.parametrize("policy_type", ["flow_unet", "consistency_unet", "ofp_unet"])
+def test_correlated_noise_starts_each_chunk_of_an_episode_after_the_first_from_the_previous_chunks_noise(
+    policy_type,
+):
+    """noise_correlation 0.6, chained: the second chunk's prior noise is correlated_noise(first's, the noise given)
+    and its start mixes that with the previous chunk; a direct call and a new episode take the noise as given."""
+    policy = tiny_policy(policy_type, num_inference_steps=1, chain_time=0.25, noise_correlation=0.6)
+    model, steps = policy.diffusion, policy.config.n_action_steps
+    obs = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
+    noise = [torch.randn(2, HORIZON, 2) for _ in range(3)]
+    with torch.no_grad():
+        cond = model.encode_observations({key: value[:, None].expand(-1, N_OBS, -1) for key, value in obs.items()})
+        first = noise[0] + jump(model, noise[0], torch.zeros(2), cond)
+        prior = correlated_noise(noise[0], noise[1], 0.6, steps)
+        x_t0 = 0.75 * prior + 0.25 * shifted_chunk(first, steps)
+        second = x_t0 + 0.75 * jump(model, x_t0, torch.full((2,), 0.25), cond)
+        executed = [policy.select_action(dict(obs), noise=noise[i // steps]) for i in range(2 * steps)]
+        torch.testing.assert_close(executed[0], first[:, N_OBS - 1])
+        torch.testing.assert_close(executed[steps], second[:, N_OBS - 1])
+        torch.testing.assert_close(model.previous_noise, prior)
+        direct = model.conditional_sample(2, global_cond=cond, noise=noise[2])
+        torch.testing.assert_close(direct, noise[2] + jump(model, noise[2], torch.zeros(2), cond))
+        policy.reset()
+        assert model.previous_noise is None
+        torch.testing.assert_close(policy.select_action(dict(obs), noise=noise[2]), direct[:, N_OBS - 1])
+
+
+def test_correlated_noise_works_without_chaining_and_one_keeps_every_times_draw():
+    """Unchained, rho = 1: the second chunk maps the first's noise on the shared times and the noise given after."""
+    policy = tiny_policy("flow_unet", num_inference_steps=1, noise_correlation=1.0)
+    model, steps = policy.diffusion, policy.config.n_action_steps
+    obs = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
+    noise = [torch.randn(2, HORIZON, 2) for _ in range(2)]
+    with torch.no_grad():
+        executed = [policy.select_action(dict(obs), noise=noise[i // steps]) for i in range(2 * steps)]
+        cond = model.encode_observations({key: value[:, None].expand(-1, N_OBS, -1) for key, value in obs.items()})
+        prior = torch.cat([noise[0][:, steps:], noise[1][:, steps:]], dim=1)
+        expected = prior + model.velocity(prior, torch.zeros(2), cond)
+    torch.testing.assert_close(executed[steps], expected[:, N_OBS - 1])
+
+
 def test_the_stall_restart_works_without_chaining_too():
     """Unchained (chain_time 0), a chunk after a stall is drawn from fresh N(0, I), not from the noise given."""
     policy = tiny_policy("flow_unet", num_inference_steps=1, stall_distance=0.5)
@@ -311,6 +365,8 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("flow_unet", {"chain_time": 1.0}, r"chain_time must be in \[0, 1\)"),
         ("flow_unet", {"stall_distance": -0.1}, "stall_distance must be >= 0"),
         ("flow_unet", {"stall_distance": float("nan")}, "stall_distance must be >= 0"),
+        ("flow_unet", {"noise_correlation": 1.5}, r"noise_correlation must be in \[0, 1\]"),
+        ("ofp_unet", {"noise_correlation": float("nan")}, r"noise_correlation must be in \[0, 1\]"),
         ("flow_unet", {"reflow_pairs_path": "p", "reflow_teacher_path": "t"}, "Set one of"),
         ("dmd_unet", {"num_inference_steps": 2}, "one UNet call per chunk"),
         ("dmd_unet", {"dmd_time_min": 0.5, "dmd_time_max": 0.5}, "dmd_time_min < dmd_time_max"),

@@ -1,5 +1,6 @@
-"""Chained sampling and restart after a stall (`ChainedSamplingConfig`), for any policy whose sampler can start
-part-way along its path: what `select_action` keeps between the chunks of an episode, and where each chunk starts.
+"""Chained sampling, restart after a stall and correlated prior noise (`ChainedSamplingConfig`), for any policy
+whose sampler can start part-way along its path: what `select_action` keeps between the chunks of an episode, and
+where each chunk starts.
 
 A model mixes in `ChainedSamplingModel` before its network's model and provides
 `solve(x0 (B, horizon, action_dim), global_cond (B, D), num_steps, t_start: float | (B,)) -> (B, horizon,
@@ -23,11 +24,20 @@ def shifted_chunk(chunk: Tensor, steps: int) -> Tensor:
     return torch.cat([rest, rest[:, -1:].expand(-1, steps, -1)], dim=1)
 
 
+def correlated_noise(previous: Tensor, fresh: Tensor, rho: float, steps: int) -> Tensor:
+    """(B, horizon, action_dim) prior noise of the chunk drawn `steps` steps after the one whose noise was
+    `previous`: rho previous[:, steps:] + sqrt(1 - rho^2) fresh on the times the two share, `fresh` on the last
+    `steps`; a draw of the same law as both when they are independent and of the same law."""
+    shared = rho * previous[:, steps:] + (1.0 - rho**2) ** 0.5 * fresh[:, :-steps]
+    return torch.cat([shared, fresh[:, -steps:]], dim=1)
+
+
 class ChainedSamplingModel(UnetChunkModel):
     """What `select_action` keeps between the chunks of an episode, cleared by the policy's `reset`:
     `previous_chunk`, the last chunk drawn, moved onto the next chunk's times (`shifted_chunk`; with
-    `chain_time` > 0), and `previous_state`, the robot state (B, state_dim) it was drawn at (with
-    `stall_distance` > 0). `chaining` is set while `select_action` draws a chunk (a direct
+    `chain_time` > 0), `previous_state`, the robot state (B, state_dim) it was drawn at (with `stall_distance` >
+    0), and `previous_noise`, the prior noise it was drawn from (with `noise_correlation` > 0; as drawn, before a
+    stall's restart replaces it). `chaining` is set while `select_action` draws a chunk (a direct
     `predict_action_chunk` call is never chained); `state` is the latest robot state of the chunk being drawn."""
 
     config: ChainedSamplingConfig
@@ -36,6 +46,7 @@ class ChainedSamplingModel(UnetChunkModel):
         super().__init__(config)
         self.previous_chunk: Tensor | None = None
         self.previous_state: Tensor | None = None
+        self.previous_noise: Tensor | None = None
         self.state: Tensor | None = None
         self.chaining = False
 
@@ -49,8 +60,24 @@ class ChainedSamplingModel(UnetChunkModel):
         """The robot-state distance below which a chunk restarts from t = 0 (0: off): the config's."""
         return self.config.stall_distance
 
+    @property
+    def noise_correlation(self) -> float:
+        """rho of correlated prior noise (0: off): the config's `noise_correlation`."""
+        return self.config.noise_correlation
+
     def new_episode(self) -> None:
-        self.previous_chunk = self.previous_state = None
+        self.previous_chunk = self.previous_state = self.previous_noise = None
+
+    def episode_noise(self, x0: Tensor) -> Tensor:
+        """The prior noise x0 (B, horizon, action_dim) of the chunk being drawn, correlated with the episode's
+        previous chunk's (`correlated_noise`) within `select_action` with `noise_correlation` > 0, and kept."""
+        if not (self.chaining and self.noise_correlation > 0):
+            return x0
+        previous = self.previous_noise
+        if previous is not None and previous.shape == x0.shape:
+            x0 = correlated_noise(previous, x0, self.noise_correlation, self.config.n_action_steps)
+        self.previous_noise = x0
+        return x0
 
     def generate_actions(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         self.state = batch[OBS_STATE][:, -1]
@@ -66,7 +93,7 @@ class ChainedSamplingModel(UnetChunkModel):
         return (self.state - previous).norm(dim=-1) < self.stall_distance
 
     def conditional_sample(self, batch_size, global_cond=None, generator=None, noise=None) -> Tensor:
-        x0 = self.prior_noise(batch_size, generator, noise)
+        x0 = self.episode_noise(self.prior_noise(batch_size, generator, noise))
         previous = self.previous_chunk if self.chaining and self.chain_time > 0 else None
         t0: float | Tensor = self.chain_time if previous is not None and previous.shape == x0.shape else 0.0
         stalled = self.stalled(x0)
@@ -93,7 +120,8 @@ class ChainedSamplingPolicy(UnetChunkPolicy):
 
     def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         """LeRobot's; a chunk it draws is chained to the episode's previous one (`chain_time`), as it follows
-        `n_action_steps` executed actions, or restarted from N(0, I) at t = 0 after a stall (`stall_distance`)."""
+        `n_action_steps` executed actions, or restarted from N(0, I) at t = 0 after a stall (`stall_distance`),
+        and its prior noise correlated with the previous chunk's (`noise_correlation`)."""
         self.diffusion.chaining = True
         try:
             return super().select_action(batch, noise=noise)

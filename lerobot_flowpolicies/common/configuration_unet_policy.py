@@ -107,7 +107,7 @@ class GenerativeUnetConfig(UnetPolicyConfig):
 
 @dataclass
 class ChainedSamplingConfig(GenerativeUnetConfig):
-    """What a policy whose sampler can start part-way along its path adds (`common.chained_sampling`): two
+    """What a policy whose sampler can start part-way along its path adds (`common.chained_sampling`): three
     inference-time options of the chunks `select_action` draws in an episode.
 
     Args:
@@ -121,10 +121,17 @@ class ChainedSamplingConfig(GenerativeUnetConfig):
             draws when the robot state (`observation.state`, normalised) has moved less than d since the
             episode's previous chunk is drawn unchained, from fresh N(0, I) noise at time 0 (at temperature 1,
             whatever `sampling_temperature` is), so that a policy holding its robot in place draws a new plan.
+        noise_correlation: correlated prior noise: rho in [0, 1] (0, the default, turns it off). Every chunk
+            `select_action` draws after an episode's first starts from rho (the previous chunk's prior noise moved
+            `n_action_steps` earlier, onto the new chunk's times) + sqrt(1 - rho^2) (a fresh draw) on the times the
+            two chunks share, and from the fresh draw on the last `n_action_steps`: each time's noise keeps its
+            law, and with rho = 1 every action time of an episode keeps the one noise draw it first had, so that
+            consecutive one-call chunks map nearly the same noise.
     """
 
     chain_time: float = 0.0
     stall_distance: float = 0.0
+    noise_correlation: float = 0.0
 
     def __post_init__(self):
         super().__post_init__()
@@ -132,3 +139,5 @@ class ChainedSamplingConfig(GenerativeUnetConfig):
             raise PolicyConfigError(f"chain_time must be in [0, 1), got {self.chain_time}")
         if not self.stall_distance >= 0:  # NaN too
             raise PolicyConfigError(f"stall_distance must be >= 0, got {self.stall_distance}")
+        if not 0.0 <= self.noise_correlation <= 1.0:
+            raise PolicyConfigError(f"noise_correlation must be in [0, 1], got {self.noise_correlation}")

@@ -188,6 +188,23 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     **{f"{run}_k{k}": (run, {"num_inference_steps": k}) for run in OFP_RUNS for k in (1, 2)},
     **{f"{run}_k1_chained0.15": (run, {"num_inference_steps": 1, "chain_time": 0.15}) for run in OFP_RUNS},
 }
+# correlated prior noise (noise_correlation rho): each chunk's noise on the times it shares with the previous
+# chunk is rho (the previous chunk's) + sqrt(1 - rho^2) (fresh), for the one-call student (as shipped, and
+# unchained), flow_unet at one call and the consistency student chained
+CORRELATED_BASES = (
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
+    "flow_unet_reflow_warm_k1_temperature0.5",
+    "flow_unet_k1",
+    "consistency_unet_k1_chained0.75",
+)
+SETTINGS.update(
+    {
+        f"{base}_correlated{rho}": (SETTINGS[base][0], SETTINGS[base][1] | {"noise_correlation": float(rho)})
+        for base in CORRELATED_BASES
+        for rho in (0.5, 1)
+    }
+)
+
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
 # 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
 # flow at 1, 2, 4 and 10 steps, the one-step finalists (the warm-started student at temperatures 1 to 0, the
@@ -273,9 +290,13 @@ SETTINGS.update(
     }
 )
 
-# settings that change only how a trained checkpoint samples, added after its training: evaluated at its final
-# checkpoint alone (no learning curve), from the shipped copy where the study's own is gone
-FINAL_ONLY = tuple(setting for setting in SETTINGS if "_chained" in setting)
+# settings that change only how a trained checkpoint samples (the options of `ChainedSamplingConfig`), added after
+# its training: evaluated at its final checkpoint alone (no learning curve), from the shipped copy where the
+# study's own is gone
+EPISODE_SAMPLING_OPTIONS = ("chain_time", "stall_distance", "noise_correlation")
+FINAL_ONLY = tuple(
+    setting for setting, (_, overrides) in SETTINGS.items() if any(key in overrides for key in EPISODE_SAMPLING_OPTIONS)
+)
 
 # the one-call finalist's other seeds on 500 episodes too: the chained student (with and without the stall
 # restart) and the student it changes
