@@ -212,7 +212,7 @@ SETTINGS.update(
 # latter's best one-call setting on the screen, and two calls), chained sampling's best t0 on the 100-episode
 # screen for flow_unet and the consistency student at one call and for the student at each temperature, the
 # chained student's best stall distance on that screen, and OFP's best one-call setting there (self-consistency
-# alone, from its warm start) with the setting it changes
+# alone, from its warm start) with the setting it changes, and the shipped student's best correlated noise there
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
 LARGE_EVAL = (
@@ -249,6 +249,7 @@ LARGE_EVAL = (
     "shortcut_unet_k2",
     "ofp_unet_no_guidance_k1",
     "ofp_unet_no_guidance_k1_chained0.15",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
 )
 
 

@@ -60,6 +60,7 @@ DETAILS_ONLY_500 = (
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
     "ofp_unet_no_guidance_k1",
     "ofp_unet_no_guidance_k1_chained0.15",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
     *SEEDED_LARGE_EVAL,
 )
 # the report's held-out table: the settings of `CHOSEN_ON_SCREEN` but these, which details.md's alone holds
@@ -68,6 +69,7 @@ DETAILS_ONLY_HELD_OUT = (
     "flow_unet_k1_chained0.75",
     "flow_unet_reflow_warm_k1_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
 )
 # the report's own GIFs: diffusion against regression, and the best flow policies at 10 calls and at one
 SUMMARY_GIFS = (REFERENCE, "regression_unet", "flow_unet_k10", "flow_unet_reflow_warm_k1_temperature0.5")
@@ -200,6 +202,7 @@ CHOSEN_ON_SCREEN = {
     "ofp_unet_no_guidance_k1_chained0.15": "ofp_unet_no_guidance_k1",
     "flow_unet_reflow_warm_k1_chained0.25": "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
+    f"{CHAINED}_stall0.08_correlated1": f"{CHAINED}_stall0.08",
     **FINALIST_CHANGES,
     **{
         seeded_setting(setting, seed): seeded_setting(changed, seed)
