@@ -236,6 +236,11 @@ def test_a_sampling_setting_added_after_training_is_evaluated_from_the_shipped_c
 ):
     chained = "flow_unet_reflow_warm_k1_temperature0.5_chained0.5"
     assert chained in FINAL_ONLY and evaluation_points(chained, 5_000) == [(5_000, 100)]
+    # a setting of any episode-sampling option, whatever its name, and no training option
+    assert {"flow_unet_k1_correlated1", "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08"} <= set(
+        FINAL_ONLY
+    )
+    assert not {"flow_unet_k1", "flow_unet_reflow_warm_k1_temperature0.5", "ofp_unet_k1"} & set(FINAL_ONLY)
     for setting in settings_of("flow_unet_reflow_warm"):  # every result of the curve exists
         for step, n in evaluation_points(setting, 5_000):
             if setting not in FINAL_ONLY:

@@ -70,6 +70,7 @@ DETAILS_ONLY_HELD_OUT = (
     "flow_unet_reflow_warm_k1_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
+    *SEEDED_LARGE_EVAL,
 )
 # the report's own GIFs: diffusion against regression, and the best flow policies at 10 calls and at one
 SUMMARY_GIFS = (REFERENCE, "regression_unet", "flow_unet_k10", "flow_unet_reflow_warm_k1_temperature0.5")
