@@ -172,7 +172,15 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         f"consistency_unet_k1_chained{t}": ("consistency_unet", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.25, 0.5, 0.75, 0.9)
     },
-    # and at the screen's best t0, restarted after a stall at the flow student's d
+    # and at the screen's best t0, at lower temperatures (as the chained flow student gains success at T = 0.5)
+    **{
+        f"consistency_unet_k1_temperature{t}_chained0.75": (
+            "consistency_unet",
+            {"num_inference_steps": 1, "sampling_temperature": t, "chain_time": 0.75},
+        )
+        for t in (0.5, 0.75)
+    },
+    # and restarted after a stall at the flow student's d
     "consistency_unet_k1_chained0.75_stall0.08": (
         "consistency_unet",
         {"num_inference_steps": 1, "chain_time": 0.75, "stall_distance": 0.08},
