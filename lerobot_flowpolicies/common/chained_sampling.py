@@ -27,7 +27,7 @@ def shifted_chunk(chunk: Tensor, steps: int) -> Tensor:
 def correlated_noise(previous: Tensor, fresh: Tensor, rho: float, steps: int) -> Tensor:
     """(B, horizon, action_dim) prior noise of the chunk drawn `steps` steps after the one whose noise was
     `previous`: rho previous[:, steps:] + sqrt(1 - rho^2) fresh on the times the two share, `fresh` on the last
-    `steps`; a draw of the same law as both when they are independent and of the same law."""
+    `steps`; N(0, T^2 I) when both are independent N(0, T^2 I) draws."""
     shared = rho * previous[:, steps:] + (1.0 - rho**2) ** 0.5 * fresh[:, :-steps]
     return torch.cat([shared, fresh[:, -steps:]], dim=1)
 
