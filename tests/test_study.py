@@ -391,13 +391,18 @@ def test_a_gallery_row_labels_each_rollout_with_its_seed_outcome_and_max_reward(
 
 def test_a_distilled_run_counts_the_training_of_the_runs_it_builds_on(tmp_path):
     """dmd_unet builds on the flow_unet teacher and the warm student, whose own 15,000 teacher steps are the
-    teacher's: counted once."""
+    teacher's: counted once. ofp_unet builds on the warm student alone, so on its 15,000 teacher steps too; the
+    consistency student of the diffusion teacher on diffusion's 20,000 steps and the warm student's 20,000."""
+    warm_start = {"run": "flow_unet", "steps": 15_000, "wall_s": 45.0}
     runs = {
         "flow_unet": {"steps_done": 20_000, "wall_s": 60.0},
-        "flow_unet_reflow_warm": {"steps_done": 5_000, "wall_s": 20.0, "warm_start": {"steps": 15_000, "wall_s": 45.0}},
+        "diffusion": {"steps_done": 20_000, "wall_s": 70.0},
+        "flow_unet_reflow_warm": {"steps_done": 5_000, "wall_s": 20.0, "warm_start": warm_start},
         "dmd_unet": {"steps_done": 2_000, "wall_s": 10.0},
     }
     for run, info in runs.items():
         (tmp_path / f"train_{run}.json").write_text(json.dumps(info))
     assert inherited(tmp_path, "dmd_unet") == {"steps": 25_000, "wall_s": 80.0}
     assert inherited(tmp_path, "flow_unet_reflow_warm") == {"steps": 15_000, "wall_s": 45.0}
+    assert inherited(tmp_path, "ofp_unet") == {"steps": 20_000, "wall_s": 65.0}
+    assert inherited(tmp_path, "consistency_unet_ddpm") == {"steps": 40_000, "wall_s": 135.0}

@@ -157,15 +157,27 @@ def paired_row(setting: str, result: dict, reference: dict) -> str:
 
 def inherited(results_dir: Path, training_run: str) -> dict:
     """The training steps and wall time a run builds on, from `results_dir`/train_<run>.json files: a
-    warm-started run's teacher's (its warm_start), plus the own training of each run whose shipped checkpoint
-    it builds on (`settings.builds_on`; together they hold their teachers)."""
+    warm-started run's teacher's (its warm_start), and the own training and warm start of each run whose shipped
+    checkpoint it builds on (`settings.builds_on`); a run reached twice counts once, with the most steps of it
+    used (the warm student's 15,000 teacher steps are within the teacher's 20,000)."""
+    used: dict[str, tuple[int, float]] = {}  # run -> (steps, wall_s)
+
+    def use(run: str, steps: int, wall_s: float) -> None:
+        if steps > used.get(run, (0, 0.0))[0]:
+            used[run] = (steps, wall_s)
+
+    def use_warm_start(info: dict) -> None:
+        if "warm_start" in info:
+            warm = info["warm_start"]
+            use(warm["run"], warm["steps"], warm["wall_s"])
+
     path = results_dir / f"train_{training_run}.json"
-    warm = json.loads(path.read_text()).get("warm_start", {}) if path.exists() else {}
-    steps, wall_s = warm.get("steps", 0), warm.get("wall_s", 0.0)
+    use_warm_start(json.loads(path.read_text()) if path.exists() else {})
     for run in builds_on(training_run):
         info = json.loads((results_dir / f"train_{run}.json").read_text())
-        steps, wall_s = steps + info["steps_done"], wall_s + info["wall_s"]
-    return {"steps": steps, "wall_s": wall_s}
+        use(run, info["steps_done"], info["wall_s"])
+        use_warm_start(info)
+    return {"steps": sum(steps for steps, _ in used.values()), "wall_s": sum(wall for _, wall in used.values())}
 
 
 def large_eval_table(results: dict[str, dict], results_dir: Path) -> list[str]:
