@@ -10,16 +10,18 @@ FLOW_MATCHING_LOSSES = ("pseudo_huber", "mse")
 @PreTrainedConfig.register_subclass("consistency_unet")
 @dataclass
 class ConsistencyUnetConfig(ChainedSamplingConfig):
-    """Consistency distillation of a `flow_unet` teacher (CTM's local form, as in Consistency Policy, Prasad et al.
-    2024) with LeRobot's diffusion UNet told where its step ends: 1 or more UNet calls per chunk.
+    """Consistency distillation of a `flow_unet` or LeRobot `diffusion` teacher (CTM's local form, as in Consistency
+    Policy, Prasad et al. 2024) with LeRobot's diffusion UNet told where its step ends: 1 or more UNet calls per
+    chunk.
 
     Args:
         num_inference_steps: sampling steps (NFE), equal jumps from noise to data; 1 is the one-step policy.
         teacher_path: the trained `flow_unet` checkpoint (a `pretrained_model` folder) whose ODE the student
-            learns; needed for training only, opened where training first needs it.
+            learns, or a `diffusion` one (epsilon prediction), whose probability-flow ODE (DDIM's) it learns;
+            needed for training only, opened where training first needs it.
         student_init_path: the `flow_unet` checkpoint whose weights start the student (e.g. a reflow student); the
-            teacher's if None. The new input for the jump's length starts at zero, so that the student's first
-            jumps are Euler steps of that checkpoint's velocity.
+            teacher's if None (required with a `diffusion` teacher). The new input for the jump's length starts at
+            zero, so that the student's first jumps are Euler steps of that checkpoint's velocity.
         teacher_step: the length of the teacher's Euler step inside each target (`flows.consistency`).
         consistency_fraction: share of each batch trained on consistency targets; the rest on flow matching
             (the empty jump u(z_t, t, t) against x1 - x0), Consistency Policy's auxiliary loss.

@@ -1,4 +1,5 @@
-"""Consistency distillation of a `flow_unet` teacher into a UNet told where its step ends (CTM's local form).
+"""Consistency distillation of a `flow_unet` or LeRobot `diffusion` teacher into a UNet told where its step ends
+(CTM's local form).
 
 The student is `AverageVelocityUnetModel`'s network u(z, t, t_end), sampled in K equal jumps (one UNet call per
 jump). Its weights start as a `flow_unet` checkpoint's (`student_init_path`, else the teacher's), with the new
@@ -11,7 +12,8 @@ training step, on a batch of B chunks x1 with noise x0 and z = (1 - t) x0 + t x1
     loss: the pseudo-Huber distance between u(z, t, t_end) and the targets on the consistency rows, and
         `flow_matching_loss` on the others, averaged over the batch, in one UNet call.
 
-The teacher sees the observation through its own frozen encoder. The targets are built with the trained weights
+The teacher sees the observation through its own frozen encoder; a `diffusion` teacher's noise prediction gives its
+velocity (`common.diffusion_teacher`). The targets are built with the trained weights
 (no EMA, as LeRobot's diffusion training keeps none). Inference: K equal jumps from noise to data, or, chained
 (`chain_time` t0), over [t0, 1] from the previous chunk (`common.chained_sampling`).
 """
@@ -21,8 +23,8 @@ from lerobot.utils.constants import ACTION
 from torch import Tensor
 
 from lerobot_flowpolicies.common.chained_sampling import ChainedSamplingModel, ChainedSamplingPolicy
+from lerobot_flowpolicies.common.diffusion_teacher import DiffusionTeacher, training_flow_teacher
 from lerobot_flowpolicies.common.flow_start import FlowStartedUnetModel
-from lerobot_flowpolicies.common.teacher import training_teacher
 from lerobot_flowpolicies.consistency_unet.configuration_consistency_unet import ConsistencyUnetConfig
 from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
 from lerobot_flowpolicies.flows import (
@@ -68,13 +70,19 @@ class ConsistencyUnetModel(ChainedSamplingModel, FlowStartedUnetModel):
             huber = torch.ones_like(huber)
         return torch.where(huber, pseudo_huber(mean_squared, config.huber_c), mean_squared).mean()
 
-    def teacher(self) -> FlowUnetPolicy:
+    def teacher(self) -> FlowUnetPolicy | DiffusionTeacher:
         """The frozen `teacher_path` teacher, loaded on first use and moved to the student's device."""
-        return training_teacher(self, self.config.teacher_path, FlowUnetPolicy, self.config)
+        return training_flow_teacher(self, self.config.teacher_path, self.config)
 
     def start_policy(self) -> FlowUnetPolicy:
-        """The student's start: the `student_init_path` checkpoint, else the teacher."""
-        return super().start_policy() or self.teacher()
+        """The student's start: the `student_init_path` checkpoint, else a `flow_unet` teacher."""
+        start = super().start_policy() or self.teacher()
+        if isinstance(start, DiffusionTeacher):
+            raise ValueError(
+                "A diffusion teacher's network predicts noise, not a flow's velocity, and cannot start the student: "
+                "set --policy.student_init_path to a flow_unet checkpoint"
+            )
+        return start
 
 
 class ConsistencyUnetPolicy(ChainedSamplingPolicy):

@@ -39,6 +39,11 @@ TRAININGS: dict[str, tuple[str, dict]] = {
         },
     ),
 }
+# the same with LeRobot's diffusion (DDPM-100's checkpoint) as its teacher, its noise prediction read as a velocity
+TRAININGS["consistency_unet_ddpm"] = (
+    "consistency_unet",
+    TRAININGS["consistency_unet"][1] | {"teacher_path": "report/checkpoints/diffusion"},
+)
 # the same with the squared error on its flow-matching rows (the mean velocity, not a median-like one)
 TRAININGS["consistency_unet_mse"] = (
     "consistency_unet",
@@ -84,6 +89,7 @@ OWN_STEPS: dict[str, int] = {
         "dmd_unet",
         "consistency_unet",
         "consistency_unet_mse",
+        "consistency_unet_ddpm",
         *OFP_RUNS,
     )
 }
@@ -185,6 +191,12 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         "consistency_unet",
         {"num_inference_steps": 1, "chain_time": 0.75, "stall_distance": 0.08},
     ),
+    # the consistency student of the diffusion teacher: one and two jumps, and chained at the other's t0s
+    **{f"consistency_unet_ddpm_k{k}": ("consistency_unet_ddpm", {"num_inference_steps": k}) for k in (1, 2)},
+    **{
+        f"consistency_unet_ddpm_k1_chained{t}": ("consistency_unet_ddpm", {"num_inference_steps": 1, "chain_time": t})
+        for t in (0.5, 0.75)
+    },
     # the consistency student with the squared error on its flow-matching rows
     **{f"consistency_unet_mse_k{k}": ("consistency_unet_mse", {"num_inference_steps": k}) for k in (1, 2)},
     **{

@@ -1,0 +1,103 @@
+"""LeRobot's `diffusion` policy as a flow teacher: its noise prediction read as a velocity field in this plugin's
+time convention (noise at t = 0, data at t = 1), so that a method distilled from a `flow_unet` teacher can be
+distilled from DDPM's network instead (`load_flow_teacher`).
+
+A flow state z = (1 - t) x0 + t x1 is the variance-preserving state x = sqrt(a) x1 + sqrt(1 - a) x0 divided by
+c = 1 / sqrt(t^2 + (1 - t)^2), with a = (c t)^2. The network sees x at the DDPM timestep k whose
+`alphas_cumprod` is a (linear between the scheduler's integer steps, a clamped to their range), predicts the
+noise e, and the velocity is x1_hat - e with x1_hat = (x - sqrt(1 - a) e) / sqrt(a), clipped as the scheduler
+clips samples. Where the clip leaves x1_hat as it is, Euler steps of this field between the flow times of DDIM's
+timesteps are DDIM's (eta = 0) steps: both move along x1_hat - e.
+"""
+
+from pathlib import Path
+
+import torch
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.policies.diffusion.modeling_diffusion import DiffusionModel, DiffusionPolicy
+from torch import Tensor, nn
+
+from lerobot_flowpolicies.common.teacher import load_teacher, off_tree
+from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
+from lerobot_flowpolicies.flows import broadcast_time
+
+# The fields a diffusion teacher's config must share with its student's (it has no time_embedding_scale).
+DIFFUSION_MATCHING_FIELDS = ("horizon", "n_obs_steps", "input_features", "output_features", "normalization_mapping")
+
+
+def flow_time_to_vp(t: Tensor) -> tuple[Tensor, Tensor]:
+    """(B,) flow times -> (the scale c, alphas_cumprod a), each (B,): c z is the variance-preserving state of the
+    flow state z at t, with sqrt(a) data and sqrt(1 - a) noise."""
+    c = (t.square() + (1 - t).square()).rsqrt()
+    return c, (c * t).square()
+
+
+def ddpm_timestep(a: Tensor, alphas_cumprod: Tensor) -> Tensor:
+    """(B,) alphas_cumprod values within the table's range -> the continuous DDPM timestep k with
+    alphas_cumprod[k] = a, linear between integer steps (the table decreases along k)."""
+    rising = alphas_cumprod.flip(0)
+    j = torch.searchsorted(rising, a.contiguous()).clamp(1, len(rising) - 1)
+    low, high = rising[j - 1], rising[j]
+    return (len(rising) - 1) - (j - 1 + (a - low) / (high - low))
+
+
+class DiffusionVelocity(nn.Module):
+    """A LeRobot `DiffusionModel` (epsilon prediction) with the interface of `FlowUnetModel` a distilling student
+    uses: `encode_observations` and `velocity`."""
+
+    def __init__(self, model: DiffusionModel):
+        super().__init__()
+        if model.config.prediction_type != "epsilon":
+            raise ValueError(f"A diffusion teacher must predict the noise, not {model.config.prediction_type!r}")
+        self.model = model
+        self.register_buffer("alphas_cumprod", model.noise_scheduler.alphas_cumprod.float().clone(), persistent=False)
+
+    def encode_observations(self, batch: dict[str, Tensor]) -> Tensor:
+        """LeRobot's encoder of the diffusion policy: (B, n_obs_steps, ...) observations -> (B, global_cond_dim)."""
+        return self.model._prepare_global_conditioning(batch)
+
+    def velocity(self, z: Tensor, t: Tensor, global_cond: Tensor) -> Tensor:
+        """The velocity (B, horizon, action_dim) at flow state z (B, horizon, action_dim), times t (B,)."""
+        c, a = flow_time_to_vp(t.to(self.alphas_cumprod.dtype))
+        a = a.clamp(self.alphas_cumprod[-1], self.alphas_cumprod[0])
+        x = broadcast_time(c, z) * z
+        noise = self.model.unet(x, ddpm_timestep(a, self.alphas_cumprod), global_cond=global_cond)
+        a = broadcast_time(a, z)
+        x1 = (x - (1 - a).sqrt() * noise) / a.sqrt()
+        if self.model.config.clip_sample:
+            x1 = x1.clamp(-self.model.config.clip_sample_range, self.model.config.clip_sample_range)
+        return x1 - noise
+
+
+class DiffusionTeacher(nn.Module):
+    """A frozen LeRobot `diffusion` policy seen as a flow teacher: its model as a velocity field under the
+    attribute `diffusion`, where a `flow_unet` policy keeps its model."""
+
+    def __init__(self, policy: DiffusionPolicy):
+        super().__init__()
+        self.diffusion = DiffusionVelocity(policy.diffusion)
+
+
+FLOW_TEACHER_TYPES = (FlowUnetPolicy.name, DiffusionPolicy.name)
+
+
+def load_flow_teacher(path: str | Path, student_config: PreTrainedConfig) -> FlowUnetPolicy | DiffusionTeacher:
+    """The frozen teacher at `path`: a `flow_unet` checkpoint as it is, a `diffusion` one as a `DiffusionTeacher`;
+    raises if it is of another type or differs from the student in the fields its type must share."""
+    kind = PreTrainedConfig.from_pretrained(path).type
+    if kind == DiffusionPolicy.name:
+        return DiffusionTeacher(load_teacher(path, DiffusionPolicy, student_config, DIFFUSION_MATCHING_FIELDS))
+    if kind != FlowUnetPolicy.name:
+        raise TypeError(f"{path} holds a '{kind}' policy; a teacher is one of {FLOW_TEACHER_TYPES}")
+    return load_teacher(path, FlowUnetPolicy, student_config)
+
+
+def training_flow_teacher(
+    student: nn.Module, path: str | Path | None, config: PreTrainedConfig, flag: str = "teacher_path"
+) -> FlowUnetPolicy | DiffusionTeacher:
+    """`load_flow_teacher` of `path` (the config's field `flag`) on `student`'s first call, kept off its module
+    tree and moved to its device; raises naming the flag where `path` is None."""
+    if path is None:
+        raise ValueError(f"{config.type} trains against a flow_unet or diffusion teacher: set --policy.{flag}")
+    teacher = off_tree(student, "_" + flag.removesuffix("_path"), lambda: load_flow_teacher(path, config))
+    return teacher.to(next(student.parameters()).device).eval()
