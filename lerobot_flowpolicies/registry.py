@@ -76,7 +76,8 @@ POLICY_TYPES: dict[str, PolicyType] = {
             ConsistencyUnetConfig,
             "Consistency distillation (CTM's local form, as in Consistency Policy, Prasad et al. 2024): a UNet told "
             "where its step ends, started from a trained flow_unet, learns that a jump equals a short Euler step of "
-            "the flow_unet teacher followed by its own jump; one UNet call per chunk (or K with "
+            "its teacher (a flow_unet, or LeRobot's diffusion read as a velocity) followed by its own jump; one UNet "
+            "call per chunk (or K with "
             "`--policy.num_inference_steps=K`).",
             teacher_field="teacher_path",
         ),
