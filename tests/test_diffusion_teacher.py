@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from policy_helpers import HORIZON, N_OBS, fork_batch, tiny_config, tiny_policy, train, trainable_policy
+from policy_helpers import HORIZON, fork_batch, tiny_config, tiny_policy, train, trainable_policy
 
 from lerobot_flowpolicies.common.diffusion_teacher import DiffusionVelocity, ddpm_timestep, flow_time_to_vp
 
@@ -88,7 +88,7 @@ def test_a_consistency_student_trains_against_a_diffusion_teacher_from_a_flow_st
     assert sum(losses[-5:]) < sum(losses[:5])
     assert not any(key.startswith("_teacher") for key in policy.state_dict())
     obs = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
-    assert policy.select_action(obs).shape == (2, 2) and N_OBS == 2
+    assert policy.select_action(obs).shape == (2, 2)
 
 
 def test_a_diffusion_teacher_without_a_flow_start_or_of_another_shape_names_the_fix(tmp_path):

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import signal
 import subprocess
@@ -12,10 +13,11 @@ from conftest import load_script
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from policy_helpers import tiny_config
 
+from lerobot_flowpolicies.common.configuration_unet_policy import ChainedSamplingConfig, GenerativeUnetConfig
 from lerobot_flowpolicies.study import runner
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
 from lerobot_flowpolicies.study.runner import Study, evaluation_points, settings_of, write_result
-from lerobot_flowpolicies.study.settings import FINAL_ONLY, LARGE_EVAL, SETTINGS, run_steps
+from lerobot_flowpolicies.study.settings import EPISODE_SAMPLING_OPTIONS, FINAL_ONLY, LARGE_EVAL, SETTINGS, run_steps
 from lerobot_flowpolicies.study.tables import (
     SCREEN_EPISODES,
     gif_row,
@@ -241,6 +243,11 @@ def test_a_sampling_setting_added_after_training_is_evaluated_from_the_shipped_c
         FINAL_ONLY
     )
     assert not {"flow_unet_k1", "flow_unet_reflow_warm_k1_temperature0.5", "ofp_unet_k1"} & set(FINAL_ONLY)
+    # the options are ChainedSamplingConfig's own fields, every one of them
+    added = {f.name for f in dataclasses.fields(ChainedSamplingConfig)} - {
+        f.name for f in dataclasses.fields(GenerativeUnetConfig)
+    }
+    assert set(EPISODE_SAMPLING_OPTIONS) == added
     for setting in settings_of("flow_unet_reflow_warm"):  # every result of the curve exists
         for step, n in evaluation_points(setting, 5_000):
             if setting not in FINAL_ONLY:

@@ -17,7 +17,7 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.diffusion.modeling_diffusion import DiffusionModel, DiffusionPolicy
 from torch import Tensor, nn
 
-from lerobot_flowpolicies.common.teacher import load_teacher, off_tree
+from lerobot_flowpolicies.common.teacher import kept_teacher, load_teacher
 from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
 from lerobot_flowpolicies.flows import broadcast_time
 
@@ -95,9 +95,6 @@ def load_flow_teacher(path: str | Path, student_config: PreTrainedConfig) -> Flo
 def training_flow_teacher(
     student: nn.Module, path: str | Path | None, config: PreTrainedConfig, flag: str = "teacher_path"
 ) -> FlowUnetPolicy | DiffusionTeacher:
-    """`load_flow_teacher` of `path` (the config's field `flag`) on `student`'s first call, kept off its module
-    tree and moved to its device; raises naming the flag where `path` is None."""
-    if path is None:
-        raise ValueError(f"{config.type} trains against a flow_unet or diffusion teacher: set --policy.{flag}")
-    teacher = off_tree(student, "_" + flag.removesuffix("_path"), lambda: load_flow_teacher(path, config))
-    return teacher.to(next(student.parameters()).device).eval()
+    """`load_flow_teacher` of `path` (the config's field `flag`), kept as `teacher.kept_teacher` keeps it."""
+    kind = " or ".join(FLOW_TEACHER_TYPES)
+    return kept_teacher(student, path, config, flag, kind, lambda: load_flow_teacher(path, config))

@@ -52,6 +52,18 @@ def load_teacher(
     return teacher.eval()
 
 
+def kept_teacher[T: nn.Module](
+    student: nn.Module, path: str | Path | None, config: PreTrainedConfig, flag: str, kind: str, load: Callable[[], T]
+) -> T:
+    """The teacher `load()` opens from `path` (the config's field `flag`), on `student`'s first call, kept off its
+    module tree (as `_teacher` for `teacher_path`, `_reflow_teacher` for `reflow_teacher_path`), moved to its
+    device and in eval mode; raises naming the flag and the teacher's `kind` where `path` is None."""
+    if path is None:
+        raise ValueError(f"{config.type} trains against a {kind} teacher: set --policy.{flag}")
+    teacher = off_tree(student, "_" + flag.removesuffix("_path"), load)
+    return teacher.to(next(student.parameters()).device).eval()
+
+
 def training_teacher(
     student: nn.Module,
     path: str | Path | None,
@@ -59,14 +71,10 @@ def training_teacher(
     config: PreTrainedConfig,
     flag: str = "teacher_path",
 ) -> PreTrainedPolicy:
-    """The frozen `policy_class` teacher at `path` (the config's field `flag`), loaded on `student`'s first call,
-    kept off its module tree (as `_teacher` for `teacher_path`, `_reflow_teacher` for `reflow_teacher_path`) and
-    moved to its device; raises naming the flag where `path` is None."""
-    if path is None:
-        raise ValueError(f"{config.type} trains against a {policy_class.name} teacher: set --policy.{flag}")
-    name = "_" + flag.removesuffix("_path")
-    teacher = off_tree(student, name, lambda: load_teacher(path, policy_class, config))
-    return teacher.to(next(student.parameters()).device).eval()
+    """The frozen `policy_class` teacher at `path` (`load_teacher`), kept as `kept_teacher` keeps it."""
+    return kept_teacher(
+        student, path, config, flag, policy_class.name, lambda: load_teacher(path, policy_class, config)
+    )
 
 
 def load_start_weights(model: nn.Module, state: dict[str, Tensor], own: tuple[str, ...], role: str) -> None:
