@@ -67,8 +67,9 @@ POLICY_TYPES: dict[str, PolicyType] = {
             "dmd_unet",
             DmdUnetConfig,
             "Distribution-matching distillation (DMD, Yin et al. 2024; OneDP, Wang et al. 2025): a one-step generator, "
-            "started from a trained flow_unet, learns the teacher's action distribution from the difference between "
-            "the teacher's denoiser and one fitted online to the generator's own samples; one UNet call per chunk.",
+            "started from a trained flow_unet, learns the teacher's action distribution (a flow_unet's, or LeRobot's "
+            "diffusion's) from the difference between the teacher's denoiser and one fitted online to the "
+            "generator's own samples; one UNet call per chunk.",
             teacher_field="teacher_path",
         ),
         PolicyType(

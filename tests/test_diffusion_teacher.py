@@ -1,8 +1,11 @@
-"""LeRobot's diffusion policy as a flow teacher: its velocity field, and the consistency student trained on it."""
+"""LeRobot's diffusion policy as a flow teacher: its velocity field, and the consistency and DMD students trained
+on it."""
 
 import pytest
 import torch
 from policy_helpers import HORIZON, fork_batch, tiny_config, tiny_policy, train, trainable_policy
+
+import torch.nn.functional as F  # noqa: N812
 
 from lerobot_flowpolicies.common.diffusion_teacher import DiffusionVelocity, ddpm_timestep, flow_time_to_vp
 
@@ -91,10 +94,46 @@ def test_a_consistency_student_trains_against_a_diffusion_teacher_from_a_flow_st
     assert policy.select_action(obs).shape == (2, 2)
 
 
+def test_a_dmd_generator_trains_against_a_diffusion_teacher_whose_copy_learns_ddpms_noise_loss(tmp_path):
+    """The fake network starts as the diffusion teacher's UNet and is read as it is, so the generator's first
+    gradient is zero; it is fitted with DDPM's noise loss on the generated chunks, not flow matching's."""
+    teacher = diffusion_teacher(tmp_path / "diffusion")
+    tiny_policy("flow_unet", seed=3).save_pretrained(tmp_path / "start")
+    policy = tiny_policy(
+        "dmd_unet", teacher_path=str(tmp_path / "diffusion"), generator_init_path=str(tmp_path / "start")
+    )
+    loss, _ = policy.forward(fork_batch(16))
+    loss.backward()
+    model = policy.diffusion
+    torch.testing.assert_close(model.fake_unet.state_dict(), teacher.diffusion.unet.state_dict(), rtol=0, atol=0)
+    fake = {id(p) for p in model.fake_unet.parameters()}
+    assert all(p.grad is None or not p.grad.any() for p in model.parameters() if id(p) not in fake)
+    assert any(p.grad.any() for p in model.fake_unet.parameters())
+
+    velocity = model.teacher().diffusion
+    x, cond = torch.randn(8, HORIZON, 2), velocity.encode_observations(fork_batch(8)).detach()
+    torch.manual_seed(0)
+    fake_loss = model.fake_loss(x, cond)
+    torch.manual_seed(0)
+    t = torch.rand(8)  # the config's uniform time law, drawn as `sample_time` draws it
+    noise = torch.randn_like(x)
+    z = (1 - t[:, None, None]) * noise + t[:, None, None] * x
+    torch.testing.assert_close(fake_loss, F.mse_loss(velocity.noise(z, t, cond, unet=model.fake_unet), noise))
+
+    losses = train(policy, 20, lr=1e-3)
+    assert all(map(torch.isfinite, map(torch.tensor, losses)))
+    assert not torch.equal(
+        model.unet.final_conv[1].weight, tiny_policy("flow_unet", seed=3).diffusion.unet.final_conv[1].weight
+    )
+    assert not any(key.startswith("_teacher") for key in policy.state_dict())
+
+
 def test_a_diffusion_teacher_without_a_flow_start_or_of_another_shape_names_the_fix(tmp_path):
     diffusion_teacher(tmp_path / "diffusion")
     with pytest.raises(ValueError, match="set --policy.student_init_path to a flow_unet checkpoint"):
         tiny_policy("consistency_unet", teacher_path=str(tmp_path / "diffusion")).forward(fork_batch(4))
+    with pytest.raises(ValueError, match="set --policy.generator_init_path to a flow_unet checkpoint"):
+        tiny_policy("dmd_unet", teacher_path=str(tmp_path / "diffusion")).forward(fork_batch(4))
     tiny_policy("diffusion", horizon=16).save_pretrained(tmp_path / "long")
     with pytest.raises(ValueError, match="Teacher and student differ in horizon"):
         trainable_policy("consistency_unet", tmp_path, teacher_path=str(tmp_path / "long")).forward(fork_batch(4))

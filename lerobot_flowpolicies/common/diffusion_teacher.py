@@ -56,12 +56,28 @@ class DiffusionVelocity(nn.Module):
         """LeRobot's encoder of the diffusion policy: (B, n_obs_steps, ...) observations -> (B, global_cond_dim)."""
         return self.model._prepare_global_conditioning(batch)
 
-    def velocity(self, z: Tensor, t: Tensor, global_cond: Tensor) -> Tensor:
-        """The velocity (B, horizon, action_dim) at flow state z (B, horizon, action_dim), times t (B,)."""
+    @property
+    def unet(self) -> nn.Module:
+        """The noise-predicting UNet, where a `FlowUnetModel` keeps its velocity UNet."""
+        return self.model.unet
+
+    def vp_state(self, z: Tensor, t: Tensor) -> tuple[Tensor, Tensor]:
+        """Flow states z (B, horizon, action_dim) at times t (B,) -> (the variance-preserving states x, shaped as z;
+        their alphas_cumprod a (B,), clamped to the scheduler's range)."""
         c, a = flow_time_to_vp(t.to(self.alphas_cumprod.dtype))
-        a = a.clamp(self.alphas_cumprod[-1], self.alphas_cumprod[0])
-        x = broadcast_time(c, z) * z
-        noise = self.model.unet(x, ddpm_timestep(a, self.alphas_cumprod), global_cond=global_cond)
+        return broadcast_time(c, z) * z, a.clamp(self.alphas_cumprod[-1], self.alphas_cumprod[0])
+
+    def noise(self, z: Tensor, t: Tensor, global_cond: Tensor, unet: nn.Module | None = None) -> Tensor:
+        """The noise (B, horizon, action_dim) that `unet` (a UNet of the teacher's shape; the teacher's if None)
+        predicts at flow states z (B, horizon, action_dim), times t (B,): the flow path's x0 is its target."""
+        x, a = self.vp_state(z, t)
+        return (unet or self.unet)(x, ddpm_timestep(a, self.alphas_cumprod), global_cond=global_cond)
+
+    def velocity(self, z: Tensor, t: Tensor, global_cond: Tensor, unet: nn.Module | None = None) -> Tensor:
+        """The velocity (B, horizon, action_dim) at flow states z (B, horizon, action_dim), times t (B,), of the
+        noise `unet` predicts (the teacher's if None)."""
+        noise = self.noise(z, t, global_cond, unet)
+        x, a = self.vp_state(z, t)
         a = broadcast_time(a, z)
         x1 = (x - (1 - a).sqrt() * noise) / a.sqrt()
         if self.model.config.clip_sample:
@@ -90,6 +106,17 @@ def load_flow_teacher(path: str | Path, student_config: PreTrainedConfig) -> Flo
     if kind != FlowUnetPolicy.name:
         raise TypeError(f"{path} holds a '{kind}' policy; a teacher is one of {FLOW_TEACHER_TYPES}")
     return load_teacher(path, FlowUnetPolicy, student_config)
+
+
+def flow_network(teacher: FlowUnetPolicy | DiffusionTeacher, flag: str) -> FlowUnetPolicy:
+    """`teacher` where it is a `flow_unet` policy, whose network can start a student; raises naming the config's
+    field `flag` that gives the student a flow start where it is a diffusion teacher."""
+    if isinstance(teacher, DiffusionTeacher):
+        raise ValueError(
+            "A diffusion teacher's network predicts noise, not a flow's velocity, and cannot start the student: "
+            f"set --policy.{flag} to a flow_unet checkpoint"
+        )
+    return teacher
 
 
 def training_flow_teacher(

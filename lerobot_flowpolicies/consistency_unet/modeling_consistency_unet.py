@@ -23,7 +23,7 @@ from lerobot.utils.constants import ACTION
 from torch import Tensor
 
 from lerobot_flowpolicies.common.chained_sampling import ChainedSamplingModel, ChainedSamplingPolicy
-from lerobot_flowpolicies.common.diffusion_teacher import DiffusionTeacher, training_flow_teacher
+from lerobot_flowpolicies.common.diffusion_teacher import DiffusionTeacher, flow_network, training_flow_teacher
 from lerobot_flowpolicies.common.flow_start import FlowStartedUnetModel
 from lerobot_flowpolicies.consistency_unet.configuration_consistency_unet import ConsistencyUnetConfig
 from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
@@ -76,13 +76,7 @@ class ConsistencyUnetModel(ChainedSamplingModel, FlowStartedUnetModel):
 
     def start_policy(self) -> FlowUnetPolicy:
         """The student's start: the `student_init_path` checkpoint, else a `flow_unet` teacher."""
-        start = super().start_policy() or self.teacher()
-        if isinstance(start, DiffusionTeacher):
-            raise ValueError(
-                "A diffusion teacher's network predicts noise, not a flow's velocity, and cannot start the student: "
-                "set --policy.student_init_path to a flow_unet checkpoint"
-            )
-        return start
+        return super().start_policy() or flow_network(self.teacher(), "student_init_path")
 
 
 class ConsistencyUnetPolicy(ChainedSamplingPolicy):

@@ -1,13 +1,18 @@
-"""Distribution-matching distillation of a `flow_unet` teacher into a one-step generator (DMD; OneDP).
+"""Distribution-matching distillation of a `flow_unet` or LeRobot `diffusion` teacher into a one-step generator
+(DMD; OneDP).
 
 The generator is a flow model sampled with one Euler step, x = z + v(z, 0 | o), z ~ N(0, T^2 I): one UNet call per
-chunk, and its weights start as a `flow_unet` checkpoint's (`generator_init_path`, else the teacher's). A second
-UNet, the "fake" velocity field, starts as the teacher's and is trained by flow matching on the generator's own
-samples, so that it tracks their distribution. Each training step, on a batch of observations o:
+chunk, and its weights start as a `flow_unet` checkpoint's (`generator_init_path`, else a `flow_unet` teacher's).
+A second UNet, the "fake" network, starts as the teacher's and is trained with the teacher's own loss on the
+generator's own samples, so that it tracks their distribution. Each training step, on a batch of observations o:
 
     x = G(z | o);  t ~ U(dmd_time_min, dmd_time_max);  x_t = (1 - t) eps + t x
     generator: descend w (D_fake(x_t, t) - D_real(x_t, t)) at x   (`flows.distribution_matching`)
     fake:      ||v_fake(x_t', t' | o) - (x.detach() - eps')||^2   (flow matching on x.detach())
+               ||e_fake(x_t', t' | o) - eps'||^2                   (DDPM's noise loss, for a diffusion teacher)
+
+A diffusion teacher and its fake network are read as velocity fields (`common.diffusion_teacher`): both predict
+noise, at the DDPM timestep of x_t's signal-to-noise ratio.
 
 Both denoisers see the observation through the teacher's frozen encoder, so that at the start, where the fake UNet
 is the teacher's, the two agree exactly: the gradient starts at zero and grows as the fake UNet follows the generator.
@@ -24,7 +29,13 @@ import torch.nn.functional as F  # noqa: N812
 from lerobot.utils.constants import ACTION
 from torch import Tensor
 
-from lerobot_flowpolicies.common.teacher import load_start_weights, load_teacher, training_teacher
+from lerobot_flowpolicies.common.diffusion_teacher import (
+    DiffusionTeacher,
+    DiffusionVelocity,
+    flow_network,
+    training_flow_teacher,
+)
+from lerobot_flowpolicies.common.teacher import load_start_weights, load_teacher
 from lerobot_flowpolicies.dmd_unet.configuration_dmd_unet import DmdUnetConfig
 from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetModel, FlowUnetPolicy
 from lerobot_flowpolicies.flows import (
@@ -49,8 +60,23 @@ class DmdUnetModel(FlowUnetModel):
         self.register_buffer("warm_started", torch.tensor(False))
 
     def fake_velocity(self, x: Tensor, t: Tensor, global_cond: Tensor) -> Tensor:
-        """The fake velocity: x (B, horizon, action_dim), t (B,), global_cond (B, D) -> (B, horizon, action_dim)."""
+        """The fake velocity, read as the teacher's network is: x (B, horizon, action_dim), t (B,), global_cond
+        (B, D) -> (B, horizon, action_dim)."""
+        teacher = self.teacher().diffusion
+        if isinstance(teacher, DiffusionVelocity):
+            return teacher.velocity(x, t, global_cond, unet=self.fake_unet)
         return self.fake_unet(x, self.unet_time(t), global_cond=global_cond)
+
+    def fake_loss(self, x: Tensor, global_cond: Tensor) -> Tensor:
+        """The teacher's own loss of the fake network on the generated chunks x (B, horizon, action_dim), detached:
+        flow matching's velocity error, or for a diffusion teacher DDPM's noise error."""
+        t = sample_time(x.shape[0], **self.config.time_law, device=x.device)
+        noise = torch.randn_like(x)
+        x_t, target = linear_path(noise, x.detach(), t)
+        teacher = self.teacher().diffusion
+        if isinstance(teacher, DiffusionVelocity):
+            return F.mse_loss(teacher.noise(x_t, t, global_cond, unet=self.fake_unet), noise)
+        return F.mse_loss(self.fake_velocity(x_t, t, global_cond), target)
 
     def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
         self.warm_start()
@@ -69,29 +95,28 @@ class DmdUnetModel(FlowUnetModel):
             t,
             torch.randn_like(x),
         )
-        generator_loss = distribution_matching_loss(x, direction)
-        fake_t = sample_time(x.shape[0], **config.time_law, device=x.device)
-        x_t, target = linear_path(torch.randn_like(x), x.detach(), fake_t)
-        fake_loss = F.mse_loss(self.fake_velocity(x_t, fake_t, teacher_cond), target)
-        return generator_loss + fake_loss
+        return distribution_matching_loss(x, direction) + self.fake_loss(x, teacher_cond)
 
-    def teacher(self) -> FlowUnetPolicy:
+    def teacher(self) -> FlowUnetPolicy | DiffusionTeacher:
         """The frozen `teacher_path` teacher, loaded on first use and moved to the generator's device."""
-        return training_teacher(self, self.config.teacher_path, FlowUnetPolicy, self.config)
+        return training_flow_teacher(self, self.config.teacher_path, self.config)
 
     @torch.no_grad()
     def warm_start(self) -> None:
         """Once per run, before its first step: the generator (UNet and observation encoder) takes the weights of
-        `generator_init_path` (else the teacher's), the fake UNet the teacher's UNet's. Copied in place, so the
-        optimizer built before keeps its parameters."""
+        `generator_init_path` (else a `flow_unet` teacher's), the fake UNet the teacher's UNet's. Copied in place,
+        so the optimizer built before keeps its parameters."""
         if self.warm_started:
             return
-        teacher = self.teacher().diffusion
-        init = teacher
-        if self.config.generator_init_path is not None:
-            init = load_teacher(self.config.generator_init_path, FlowUnetPolicy, self.config).diffusion
-        load_start_weights(self, init.state_dict(), ("fake_unet.", "warm_started"), "generator")
-        load_start_weights(self.fake_unet, teacher.unet.state_dict(), (), "fake UNet")
+        teacher = self.teacher()
+        path = self.config.generator_init_path
+        init = (
+            flow_network(teacher, "generator_init_path")
+            if path is None
+            else load_teacher(path, FlowUnetPolicy, self.config)
+        )
+        load_start_weights(self, init.diffusion.state_dict(), ("fake_unet.", "warm_started"), "generator")
+        load_start_weights(self.fake_unet, teacher.diffusion.unet.state_dict(), (), "fake UNet")
         self.warm_started.fill_(True)
 
 

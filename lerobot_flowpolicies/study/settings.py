@@ -44,6 +44,9 @@ TRAININGS["consistency_unet_ddpm"] = (
     "consistency_unet",
     TRAININGS["consistency_unet"][1] | {"teacher_path": "report/checkpoints/diffusion"},
 )
+# distribution matching towards DDPM-100's distribution: LeRobot's diffusion as the teacher, its network (noise
+# prediction, fitted with DDPM's loss) as the fake network's start
+TRAININGS["dmd_unet_ddpm"] = ("dmd_unet", TRAININGS["dmd_unet"][1] | {"teacher_path": "report/checkpoints/diffusion"})
 # the same with the squared error on its flow-matching rows (the mean velocity, not a median-like one)
 TRAININGS["consistency_unet_mse"] = (
     "consistency_unet",
@@ -87,6 +90,7 @@ OWN_STEPS: dict[str, int] = {
     run: 2000
     for run in (
         "dmd_unet",
+        "dmd_unet_ddpm",
         "consistency_unet",
         "consistency_unet_mse",
         "consistency_unet_ddpm",
@@ -131,6 +135,8 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "shortcut_unet_k1_temperature0.5": ("shortcut_unet", {"num_inference_steps": 1, "sampling_temperature": 0.5}),
     "dmd_unet_k1": ("dmd_unet", {}),
     "dmd_unet_k1_temperature0.5": ("dmd_unet", {"sampling_temperature": 0.5}),
+    "dmd_unet_ddpm_k1": ("dmd_unet_ddpm", {}),
+    "dmd_unet_ddpm_k1_temperature0.5": ("dmd_unet_ddpm", {"sampling_temperature": 0.5}),
     **{f"consistency_unet_k{k}": ("consistency_unet", {"num_inference_steps": k}) for k in (1, 2)},
     "consistency_unet_k1_temperature0.5": ("consistency_unet", {"sampling_temperature": 0.5}),
     # chained sampling (flow_unet's chain_time t0): each chunk after an episode's first starts at
