@@ -3,9 +3,8 @@ on it."""
 
 import pytest
 import torch
-from policy_helpers import HORIZON, fork_batch, tiny_config, tiny_policy, train, trainable_policy
-
 import torch.nn.functional as F  # noqa: N812
+from policy_helpers import HORIZON, fork_batch, tiny_config, tiny_policy, train, trainable_policy
 
 from lerobot_flowpolicies.common.diffusion_teacher import DiffusionVelocity, ddpm_timestep, flow_time_to_vp
 
