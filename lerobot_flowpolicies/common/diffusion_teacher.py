@@ -67,17 +67,22 @@ class DiffusionVelocity(nn.Module):
         c, a = flow_time_to_vp(t.to(self.alphas_cumprod.dtype))
         return broadcast_time(c, z) * z, a.clamp(self.alphas_cumprod[-1], self.alphas_cumprod[0])
 
+    def vp_noise(self, x: Tensor, a: Tensor, global_cond: Tensor, unet: nn.Module | None) -> Tensor:
+        """The noise (B, horizon, action_dim) `unet` (the teacher's if None) predicts at the variance-preserving
+        states x (B, horizon, action_dim) of alphas_cumprod a (B,)."""
+        unet = self.unet if unet is None else unet
+        return unet(x, ddpm_timestep(a, self.alphas_cumprod), global_cond=global_cond)
+
     def noise(self, z: Tensor, t: Tensor, global_cond: Tensor, unet: nn.Module | None = None) -> Tensor:
         """The noise (B, horizon, action_dim) that `unet` (a UNet of the teacher's shape; the teacher's if None)
         predicts at flow states z (B, horizon, action_dim), times t (B,): the flow path's x0 is its target."""
-        x, a = self.vp_state(z, t)
-        return (unet or self.unet)(x, ddpm_timestep(a, self.alphas_cumprod), global_cond=global_cond)
+        return self.vp_noise(*self.vp_state(z, t), global_cond, unet)
 
     def velocity(self, z: Tensor, t: Tensor, global_cond: Tensor, unet: nn.Module | None = None) -> Tensor:
         """The velocity (B, horizon, action_dim) at flow states z (B, horizon, action_dim), times t (B,), of the
         noise `unet` predicts (the teacher's if None)."""
-        noise = self.noise(z, t, global_cond, unet)
         x, a = self.vp_state(z, t)
+        noise = self.vp_noise(x, a, global_cond, unet)
         a = broadcast_time(a, z)
         x1 = (x - (1 - a).sqrt() * noise) / a.sqrt()
         if self.model.config.clip_sample:

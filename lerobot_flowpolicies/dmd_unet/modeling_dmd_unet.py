@@ -62,10 +62,7 @@ class DmdUnetModel(FlowUnetModel):
     def fake_velocity(self, x: Tensor, t: Tensor, global_cond: Tensor) -> Tensor:
         """The fake velocity, read as the teacher's network is: x (B, horizon, action_dim), t (B,), global_cond
         (B, D) -> (B, horizon, action_dim)."""
-        teacher = self.teacher().diffusion
-        if isinstance(teacher, DiffusionVelocity):
-            return teacher.velocity(x, t, global_cond, unet=self.fake_unet)
-        return self.fake_unet(x, self.unet_time(t), global_cond=global_cond)
+        return self.teacher().diffusion.velocity(x, t, global_cond, unet=self.fake_unet)
 
     def fake_loss(self, x: Tensor, global_cond: Tensor) -> Tensor:
         """The teacher's own loss of the fake network on the generated chunks x (B, horizon, action_dim), detached:

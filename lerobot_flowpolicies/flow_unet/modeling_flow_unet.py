@@ -10,7 +10,7 @@ moved onto the new one's times) at time t0; after a stall (`stall_distance`), fr
 
 import torch
 from lerobot.utils.constants import ACTION
-from torch import Tensor
+from torch import Tensor, nn
 
 from lerobot_flowpolicies.common.chained_sampling import ChainedSamplingModel, ChainedSamplingPolicy
 from lerobot_flowpolicies.common.reflow_pairs import ReflowPairs
@@ -22,9 +22,11 @@ from lerobot_flowpolicies.flows import couple, euler, linear_path, sample_time
 class FlowUnetModel(ChainedSamplingModel):
     config: FlowUnetConfig
 
-    def velocity(self, x: Tensor, t: Tensor, global_cond: Tensor) -> Tensor:
-        """x (B, horizon, action_dim), t (B,), global_cond (B, D) -> velocity (B, horizon, action_dim)."""
-        return self.unet(x, self.unet_time(t), global_cond=global_cond)
+    def velocity(self, x: Tensor, t: Tensor, global_cond: Tensor, unet: nn.Module | None = None) -> Tensor:
+        """x (B, horizon, action_dim), t (B,), global_cond (B, D) -> the velocity (B, horizon, action_dim) of `unet`
+        (a UNet of this model's shape, e.g. a copy trained apart; this model's if None)."""
+        unet = self.unet if unet is None else unet
+        return unet(x, self.unet_time(t), global_cond=global_cond)
 
     def solve(self, x0: Tensor, global_cond: Tensor, num_steps: int, t_start: float | Tensor = 0.0) -> Tensor:
         return euler(lambda x, t: self.velocity(x, t, global_cond), x0, num_steps, t_start=t_start)
