@@ -11,6 +11,7 @@ from lerobot_flowpolicies.flows import (
     contraction,
     couple,
     denoised,
+    densest,
     distribution_matching_direction,
     distribution_matching_loss,
     euler,
@@ -383,3 +384,20 @@ def test_the_self_guidance_target_is_the_jump_plus_the_scaled_guidance_at_the_re
     assert not target.requires_grad
     with pytest.raises(ValueError, match="Unknown guidance units 'score'"):
         self_guidance_target(guidance, z, t, jump, noise, t_renoise, 0.5, "score")
+
+
+def test_densest_keeps_a_candidate_of_the_largest_cluster_not_one_between_modes_nor_a_lone_one():
+    """Per element: 5 candidates near +1, 3 near -1 and one at 0 (the mean of all nine is near it) or one far off."""
+    torch.manual_seed(0)
+    big, small = 1 + 0.01 * torch.randn(2, 5, 3), -1 + 0.01 * torch.randn(2, 3, 3)
+    between = torch.cat([torch.zeros(1, 1, 3), torch.full((1, 1, 3), 9.0)])
+    candidates = torch.cat([between, small, big], dim=1)  # (2, 9, 3): the odd one first, the big cluster last
+    for k in (1, 2, 4):
+        chosen = densest(candidates, neighbours=k)
+        assert chosen.shape == (2, 3)
+        assert ((chosen - 1).abs() < 0.1).all(), k
+    # ties go to the first candidate; k must leave a candidate out
+    tie = torch.tensor([[[0.0], [0.0], [5.0], [5.0]]])
+    assert densest(tie, neighbours=1).item() == 0.0
+    with pytest.raises(ValueError, match=r"neighbours must be in \[1, 3\]"):
+        densest(tie, neighbours=4)

@@ -24,7 +24,7 @@ from lerobot_flowpolicies.common.configuration_unet_policy import PolicyConfigEr
 from lerobot_flowpolicies.common.model_card import make_model_card
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
 from lerobot_flowpolicies.common.reflow_pairs import save_reflow_pairs
-from lerobot_flowpolicies.flows import euler
+from lerobot_flowpolicies.flows import densest, euler
 from lerobot_flowpolicies.registry import POLICY_TYPES
 
 
@@ -247,6 +247,32 @@ def test_correlated_noise_works_without_chaining_and_one_keeps_every_times_draw(
     torch.testing.assert_close(executed[steps], expected[:, N_OBS - 1])
 
 
+@pytest.mark.parametrize("policy_type", ["flow_unet", "consistency_unet", "ofp_unet"])
+def test_candidates_are_drawn_as_one_batch_and_the_densest_is_kept_and_chained(policy_type):
+    """num_candidates 4, chained: a chunk is the densest of 4 one-call samples from the 4 noise rows of its
+    element, drawn with one network call; the next chunk's 4 candidates start from the chunk kept."""
+    policy = tiny_policy(policy_type, num_inference_steps=1, chain_time=0.25, num_candidates=4)
+    model, steps = policy.diffusion, policy.config.n_action_steps
+    obs = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
+    noise = [torch.randn(8, HORIZON, 2) for _ in range(2)]
+    with torch.no_grad():
+        cond = model.encode_observations({key: value[:, None].expand(-1, N_OBS, -1) for key, value in obs.items()})
+        rows = cond.repeat_interleave(4, 0)
+        candidates = noise[0] + jump(model, noise[0], torch.zeros(8), rows)
+        first = densest(candidates.unflatten(0, (2, 4)), neighbours=1)
+        x_t0 = 0.75 * noise[1] + 0.25 * shifted_chunk(first, steps).repeat_interleave(4, 0)
+        second = densest((x_t0 + 0.75 * jump(model, x_t0, torch.full((8,), 0.25), rows)).unflatten(0, (2, 4)), 1)
+        executed = [policy.select_action(dict(obs), noise=noise[i // steps]) for i in range(2 * steps)]
+        assert policy.nfe_per_chunk == 1
+        torch.testing.assert_close(executed[0], first[:, N_OBS - 1])
+        torch.testing.assert_close(executed[steps], second[:, N_OBS - 1])
+        # a direct call keeps the densest too, and noise for one candidate per element is refused
+        direct = model.conditional_sample(2, global_cond=cond, noise=noise[0])
+        torch.testing.assert_close(direct, first)
+        with pytest.raises(ValueError, match="2 chunks of 4 candidates take 8"):
+            model.conditional_sample(2, global_cond=cond, noise=noise[0][:2])
+
+
 def test_the_stall_restart_works_without_chaining_too():
     """Unchained (chain_time 0), a chunk after a stall is drawn from fresh N(0, I), not from the noise given."""
     policy = tiny_policy("flow_unet", num_inference_steps=1, stall_distance=0.5)
@@ -367,6 +393,9 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("flow_unet", {"stall_distance": float("nan")}, "stall_distance must be >= 0"),
         ("flow_unet", {"noise_correlation": 1.5}, r"noise_correlation must be in \[0, 1\]"),
         ("ofp_unet", {"noise_correlation": float("nan")}, r"noise_correlation must be in \[0, 1\]"),
+        ("flow_unet", {"num_candidates": 2}, "num_candidates must be 1 or an integer >= 4"),
+        ("consistency_unet", {"num_candidates": 0}, "num_candidates must be 1 or an integer >= 4"),
+        ("flow_unet", {"num_candidates": 4, "noise_correlation": 0.5}, "does not combine with noise_correlation"),
         ("flow_unet", {"reflow_pairs_path": "p", "reflow_teacher_path": "t"}, "Set one of"),
         ("dmd_unet", {"num_inference_steps": 2}, "one UNet call per chunk"),
         ("dmd_unet", {"dmd_time_min": 0.5, "dmd_time_max": 0.5}, "dmd_time_min < dmd_time_max"),

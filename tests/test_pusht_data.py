@@ -4,7 +4,7 @@ import zarr
 
 from lerobot_flowpolicies.datasets import pusht_zarr as converter
 from lerobot_flowpolicies.datasets.pusht_replay import check_episode, place
-from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env, place_state
+from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env, place_state, wall_distance
 from lerobot_flowpolicies.datasets.pusht_zarr import PushTZarrError, convert, load_pusht_zarr
 
 
@@ -100,3 +100,17 @@ def test_replay_check_confirms_angle_first_placement(pusht_zarr):
         assert check.replay_block_position_error_final < 1.0  # px of 512: the replay follows the recording
         assert check.set_state_replay_block_position_error_mean > 5 * check.replay_block_position_error_mean
         assert 0.5 < check.recorded_max_coverage < 0.95
+
+
+def test_wall_distance_is_the_gap_between_the_block_and_the_nearest_wall():
+    """The T in the middle is far from every wall; moved 20 px towards the right one, it is 20 px closer to it;
+    moved until its box overlaps the wall's inner face, the gap is negative."""
+    env = make_pusht_env()
+    place_state(env, np.array([100.0, 100.0, 256.0, 256.0, 0.0]))
+    assert wall_distance(env) > 100
+    place_state(env, np.array([100.0, 100.0, 400.0, 256.0, 0.0]))
+    near = wall_distance(env)
+    place_state(env, np.array([100.0, 100.0, 420.0, 256.0, 0.0]))
+    assert 0 < wall_distance(env) == pytest.approx(near - 20, abs=1e-6)
+    place_state(env, np.array([100.0, 100.0, 420.0 + near, 256.0, 0.0]))
+    assert wall_distance(env) < 0

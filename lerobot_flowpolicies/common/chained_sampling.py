@@ -1,6 +1,6 @@
-"""Chained sampling, restart after a stall and correlated prior noise (`ChainedSamplingConfig`), for any policy
-whose sampler can start part-way along its path: what `select_action` keeps between the chunks of an episode, and
-where each chunk starts.
+"""Chained sampling, restart after a stall, correlated prior noise and candidates per chunk
+(`ChainedSamplingConfig`), for any policy whose sampler can start part-way along its path: what `select_action`
+keeps between the chunks of an episode, where each chunk starts, and which of its candidates is kept.
 
 A model mixes in `ChainedSamplingModel` before its network's model and provides
 `solve(x0 (B, horizon, action_dim), global_cond (B, D), num_steps, t_start: float | (B,)) -> (B, horizon,
@@ -14,7 +14,7 @@ from torch import Tensor
 
 from lerobot_flowpolicies.common.configuration_unet_policy import ChainedSamplingConfig
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkModel, UnetChunkPolicy
-from lerobot_flowpolicies.flows import broadcast_time, linear_path
+from lerobot_flowpolicies.flows import broadcast_time, densest, linear_path
 
 
 def shifted_chunk(chunk: Tensor, steps: int) -> Tensor:
@@ -65,6 +65,11 @@ class ChainedSamplingModel(UnetChunkModel):
         """rho of correlated prior noise (0: off): the config's `noise_correlation`."""
         return self.config.noise_correlation
 
+    @property
+    def num_candidates(self) -> int:
+        """Candidates drawn per chunk, the densest kept (1: off): the config's `num_candidates`."""
+        return self.config.num_candidates
+
     def new_episode(self) -> None:
         self.previous_chunk = self.previous_state = self.previous_noise = None
 
@@ -83,27 +88,42 @@ class ChainedSamplingModel(UnetChunkModel):
         self.state = batch[OBS_STATE][:, -1]
         return super().generate_actions(batch, noise=noise)
 
-    def stalled(self, x0: Tensor) -> Tensor | None:
-        """(B,) bool for the chunk drawn from x0 (B, horizon, action_dim): the robot state moved less than
-        `stall_distance` since the episode's previous chunk; None when the option is off, outside
-        `select_action` or at an episode's first chunk."""
+    def stalled(self, batch_size: int) -> Tensor | None:
+        """(B,) bool for the chunk being drawn: the robot state moved less than `stall_distance` since the
+        episode's previous chunk; None when the option is off, outside `select_action` or at an episode's first
+        chunk."""
         previous = self.previous_state if self.chaining and self.stall_distance > 0 else None
-        if previous is None or previous.shape[0] != x0.shape[0]:
+        if previous is None or previous.shape[0] != batch_size:
             return None
         return (self.state - previous).norm(dim=-1) < self.stall_distance
 
     def conditional_sample(self, batch_size, global_cond=None, generator=None, noise=None) -> Tensor:
-        x0 = self.episode_noise(self.prior_noise(batch_size, generator, noise))
+        """(B, horizon, action_dim) chunks; with `num_candidates` N > 1 drawn as B * N candidates (a given `noise`
+        is then (B * N, horizon, action_dim), element b's candidates at rows b * N to b * N + N - 1), the densest
+        of each element's N kept."""
+        n = self.num_candidates
+        if noise is not None and noise.shape[0] != batch_size * n:
+            rows = batch_size * n
+            raise ValueError(f"noise has {noise.shape[0]} rows; {batch_size} chunks of {n} candidates take {rows}")
+        x0 = self.episode_noise(self.prior_noise(batch_size * n, generator, noise))
         previous = self.previous_chunk if self.chaining and self.chain_time > 0 else None
+        if n > 1:
+            global_cond = global_cond.repeat_interleave(n, 0)
+            if previous is not None and previous.shape[0] == batch_size:
+                previous = previous.repeat_interleave(n, 0)
         t0: float | Tensor = self.chain_time if previous is not None and previous.shape == x0.shape else 0.0
-        stalled = self.stalled(x0)
+        stalled = self.stalled(batch_size)
         if stalled is not None and stalled.any():  # unchained, fresh N(0, I) at t = 0 (temperature 1, whatever T)
+            stalled = stalled.repeat_interleave(n)
             fresh = torch.randn(x0.shape, dtype=x0.dtype, device=x0.device, generator=generator)
             x0 = torch.where(broadcast_time(stalled, x0), fresh, x0)
-            t0 = torch.full((batch_size,), t0, device=x0.device, dtype=x0.dtype).masked_fill(stalled, 0.0)
+            t0 = torch.full((x0.shape[0],), t0, device=x0.device, dtype=x0.dtype).masked_fill(stalled, 0.0)
         if previous is not None and (isinstance(t0, Tensor) or t0 > 0):  # not an episode's first chunk
-            x0, _ = linear_path(x0, previous, torch.as_tensor(t0, device=x0.device, dtype=x0.dtype).expand(batch_size))
+            t0_rows = torch.as_tensor(t0, device=x0.device, dtype=x0.dtype).expand(x0.shape[0])
+            x0, _ = linear_path(x0, previous, t0_rows)
         actions = self.solve(x0, global_cond, self.config.num_inference_steps, t_start=t0)
+        if n > 1:
+            actions = densest(actions.unflatten(0, (batch_size, n)), neighbours=n // 4)
         if self.chaining:
             self.previous_chunk = shifted_chunk(actions, self.config.n_action_steps) if self.chain_time > 0 else None
             self.previous_state = self.state if self.stall_distance > 0 else None

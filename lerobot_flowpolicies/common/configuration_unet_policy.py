@@ -107,8 +107,9 @@ class GenerativeUnetConfig(UnetPolicyConfig):
 
 @dataclass
 class ChainedSamplingConfig(GenerativeUnetConfig):
-    """What a policy whose sampler can start part-way along its path adds (`common.chained_sampling`): three
-    inference-time options of the chunks `select_action` draws in an episode.
+    """What a policy whose sampler can start part-way along its path adds (`common.chained_sampling`): four
+    inference-time options of the chunks it draws: three of those `select_action` draws in an episode, and one
+    of every chunk.
 
     Args:
         chain_time: chained sampling: t0 in [0, 1) (0, the default, turns it off). With t0 > 0, every chunk
@@ -127,11 +128,17 @@ class ChainedSamplingConfig(GenerativeUnetConfig):
             two chunks share, and from the fresh draw on the last `n_action_steps`: each time's noise keeps its
             law, and with rho = 1 every action time of an episode keeps the one noise draw it first had, so that
             consecutive one-call chunks map nearly the same noise.
+        num_candidates: candidates per chunk: N >= 1 (1, the default, turns it off). Every chunk (within
+            `select_action` or not) is drawn N times from independent prior noise, as one batch of N per batch
+            element, so the network calls per chunk stay K; the one kept is the densest among them
+            (`flows.densest` with N // 4 neighbours, N >= 4): a plan that most other draws lie close to, not one
+            between modes. Not with `noise_correlation`, which keeps one draw's noise across chunks.
     """
 
     chain_time: float = 0.0
     stall_distance: float = 0.0
     noise_correlation: float = 0.0
+    num_candidates: int = 1
 
     def __post_init__(self):
         super().__post_init__()
@@ -141,3 +148,7 @@ class ChainedSamplingConfig(GenerativeUnetConfig):
             raise PolicyConfigError(f"stall_distance must be >= 0, got {self.stall_distance}")
         if not 0.0 <= self.noise_correlation <= 1.0:
             raise PolicyConfigError(f"noise_correlation must be in [0, 1], got {self.noise_correlation}")
+        if self.num_candidates != 1 and not (isinstance(self.num_candidates, int) and self.num_candidates >= 4):
+            raise PolicyConfigError(f"num_candidates must be 1 or an integer >= 4, got {self.num_candidates!r}")
+        if self.num_candidates > 1 and self.noise_correlation > 0:
+            raise PolicyConfigError("num_candidates > 1 does not combine with noise_correlation > 0")

@@ -45,3 +45,13 @@ def keypoints(env: PushTEnv) -> np.ndarray:
 def coverage(env: PushTEnv) -> float:
     """The fraction of the goal covered by the block: gym-pusht's success measure (success at > 0.95)."""
     return float(env._get_coverage())
+
+
+WALL_INNER_FACES = (7.0, 504.0)  # gym-pusht's wall segments lie at 5 and 506 px, 2 px thick
+
+
+def wall_distance(env: PushTEnv) -> float:
+    """Pixels between the block's bounding box and the nearest wall's inner face (0: touching)."""
+    low, high = WALL_INNER_FACES
+    boxes = [shape.cache_bb() for shape in env._block_shapes]
+    return min(min(b.left - low, b.bottom - low, high - b.right, high - b.top) for b in boxes)

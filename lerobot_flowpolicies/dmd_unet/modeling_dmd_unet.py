@@ -49,8 +49,9 @@ from lerobot_flowpolicies.flows import (
 class DmdUnetModel(FlowUnetModel):
     config: DmdUnetConfig
     chain_time = 0.0  # the generator is trained at t = 0 alone: no chained sampling
-    stall_distance = 0.0  # and no restart or correlated noise, which its config does not offer
+    stall_distance = 0.0  # and no restart, correlated noise or candidates, which its config does not offer
     noise_correlation = 0.0
+    num_candidates = 1
 
     def __init__(self, config: DmdUnetConfig):
         super().__init__(config)

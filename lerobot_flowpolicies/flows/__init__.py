@@ -22,6 +22,7 @@ from lerobot_flowpolicies.flows.one_step_flow import (
 from lerobot_flowpolicies.flows.paths import broadcast_time, linear_path
 from lerobot_flowpolicies.flows.reductions import per_sample_mean
 from lerobot_flowpolicies.flows.samplers import euler, meanflow_sample
+from lerobot_flowpolicies.flows.selection import densest
 from lerobot_flowpolicies.flows.shortcut import sample_shortcut_steps, shortcut_target
 from lerobot_flowpolicies.flows.time_sampling import TIME_DISTRIBUTIONS, sample_meanflow_times, sample_time
 
@@ -34,6 +35,7 @@ __all__ = [
     "contraction",
     "couple",
     "denoised",
+    "densest",
     "distribution_matching_direction",
     "distribution_matching_loss",
     "euler",

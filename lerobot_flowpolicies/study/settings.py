@@ -230,6 +230,21 @@ SETTINGS.update(
         for rho in (0.5, 1)
     }
 )
+# candidates per chunk (num_candidates N): N draws as one batch, the densest kept, for the one-call student (as
+# shipped, chained at T = 1 and unchained at T = 1) and flow_unet at one call; as shipped also with 4
+CANDIDATE_BASES = (
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
+    "flow_unet_reflow_warm_k1_chained0.25",
+    "flow_unet_reflow_warm_k1",
+    "flow_unet_k1",
+)
+SETTINGS.update(
+    {
+        f"{base}_candidates{n}": (SETTINGS[base][0], SETTINGS[base][1] | {"num_candidates": n})
+        for base in CANDIDATE_BASES
+        for n in ((4, 16) if base == CANDIDATE_BASES[0] else (16,))
+    }
+)
 
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
 # 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
@@ -238,7 +253,8 @@ SETTINGS.update(
 # latter's best one-call setting on the screen, and two calls), chained sampling's best t0 on the 100-episode
 # screen for flow_unet and the consistency student at one call and for the student at each temperature, the
 # chained student's best stall distance on that screen, and OFP's best one-call setting there (self-consistency
-# alone, from its warm start) with the setting it changes, and the shipped student's best correlated noise there
+# alone, from its warm start) with the setting it changes, the shipped student's best correlated noise there, and
+# the best two candidate settings there
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
 LARGE_EVAL = (
@@ -276,6 +292,8 @@ LARGE_EVAL = (
     "ofp_unet_no_guidance_k1",
     "ofp_unet_no_guidance_k1_chained0.15",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_candidates16",
+    "flow_unet_reflow_warm_k1_chained0.25_candidates16",
 )
 
 
@@ -320,7 +338,7 @@ SETTINGS.update(
 # settings that change only how a trained checkpoint samples (the options of `ChainedSamplingConfig`), added after
 # its training: evaluated at its final checkpoint alone (no learning curve), from the shipped copy where the
 # study's own is gone
-EPISODE_SAMPLING_OPTIONS = ("chain_time", "stall_distance", "noise_correlation")
+EPISODE_SAMPLING_OPTIONS = ("chain_time", "stall_distance", "noise_correlation", "num_candidates")
 FINAL_ONLY = tuple(
     setting for setting, (_, overrides) in SETTINGS.items() if any(key in overrides for key in EPISODE_SAMPLING_OPTIONS)
 )

@@ -61,6 +61,8 @@ DETAILS_ONLY_500 = (
     "ofp_unet_no_guidance_k1",
     "ofp_unet_no_guidance_k1_chained0.15",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_candidates16",
+    "flow_unet_reflow_warm_k1_chained0.25_candidates16",
     *SEEDED_LARGE_EVAL,
 )
 # the report's held-out table: the settings of `CHOSEN_ON_SCREEN` but these, which details.md's alone holds
@@ -70,6 +72,8 @@ DETAILS_ONLY_HELD_OUT = (
     "flow_unet_reflow_warm_k1_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_candidates16",
+    "flow_unet_reflow_warm_k1_chained0.25_candidates16",
     *SEEDED_LARGE_EVAL,
 )
 # the report's own GIFs: diffusion against regression, and the best flow policies at 10 calls and at one
@@ -216,6 +220,8 @@ CHOSEN_ON_SCREEN = {
     "flow_unet_reflow_warm_k1_chained0.25": "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
     f"{CHAINED}_stall0.08_correlated1": f"{CHAINED}_stall0.08",
+    f"{CHAINED}_stall0.08_candidates16": f"{CHAINED}_stall0.08",
+    "flow_unet_reflow_warm_k1_chained0.25_candidates16": "flow_unet_reflow_warm_k1_chained0.25",
     **FINALIST_CHANGES,
     **{
         seeded_setting(setting, seed): seeded_setting(changed, seed)
