@@ -15,6 +15,7 @@ from lerobot_flowpolicies.flows import (
     distribution_matching_direction,
     distribution_matching_loss,
     euler,
+    farthest,
     linear_path,
     meanflow_loss,
     meanflow_sample,
@@ -401,3 +402,11 @@ def test_densest_keeps_a_candidate_of_the_largest_cluster_not_one_between_modes_
     assert densest(tie, neighbours=1).item() == 0.0
     with pytest.raises(ValueError, match=r"neighbours must be in \[1, 3\]"):
         densest(tie, neighbours=4)
+
+
+def test_farthest_keeps_the_candidate_whose_chosen_steps_travel_farthest():
+    """Three chunks of 4 steps: only steps 1 to 2 count, where the second travels 3 and the others 1 and 0."""
+    steps = torch.tensor([[0.0, 0.0, 1.0, 9.0], [0.0, 0.0, 3.0, 0.0], [5.0, 2.0, 2.0, 2.0]])
+    candidates = torch.stack([steps, torch.zeros_like(steps)], dim=-1)[None]  # (1, 3, 4, 2)
+    torch.testing.assert_close(farthest(candidates, start=1, stop=3), candidates[0, 1][None])
+    torch.testing.assert_close(farthest(candidates, start=0, stop=4), candidates[0, 0][None])  # 9 against 0, 3

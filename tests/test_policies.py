@@ -24,7 +24,7 @@ from lerobot_flowpolicies.common.configuration_unet_policy import PolicyConfigEr
 from lerobot_flowpolicies.common.model_card import make_model_card
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
 from lerobot_flowpolicies.common.reflow_pairs import save_reflow_pairs
-from lerobot_flowpolicies.flows import densest, euler
+from lerobot_flowpolicies.flows import densest, euler, farthest
 from lerobot_flowpolicies.registry import POLICY_TYPES
 
 
@@ -273,6 +273,36 @@ def test_candidates_are_drawn_as_one_batch_and_the_densest_is_kept_and_chained(p
             model.conditional_sample(2, global_cond=cond, noise=noise[0][:2])
 
 
+@pytest.mark.parametrize("policy_type", ["flow_unet", "consistency_unet", "ofp_unet"])
+def test_after_a_stall_the_farthest_travelling_of_its_candidates_is_kept_in_the_same_call(policy_type):
+    """stall_candidates 3: the env that did not move draws its chunk as the farthest-travelling of 3 from fresh
+    N(0, I) at t = 0; the one that moved stays chained; one network call for both."""
+    policy = tiny_policy(policy_type, num_inference_steps=1, chain_time=0.25, stall_distance=0.5, stall_candidates=3)
+    model, steps = policy.diffusion, policy.config.n_action_steps
+    still = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
+    moved = still | {"observation.state": still["observation.state"] + torch.tensor([[0.0], [1.0]])}  # env 1 only
+    noise = [torch.randn(2, HORIZON, 2) for _ in range(2)]
+    with torch.no_grad():
+        cond = [
+            model.encode_observations({key: torch.stack([a[key], b[key]], dim=1) for key in still})
+            for a, b in [(still, still), (still, moved)]
+        ]
+        first = noise[0] + jump(model, noise[0], torch.zeros(2), cond[0])
+        for _ in range(steps):
+            policy.select_action(dict(still), noise=noise[0])
+        torch.manual_seed(5)
+        second = policy.select_action(dict(moved), noise=noise[1])
+        assert policy.nfe_per_chunk == 1
+        torch.manual_seed(5)
+        fresh, extra = torch.randn(2, HORIZON, 2), torch.randn(2, HORIZON, 2)
+        own = torch.stack([fresh[0], extra[0], extra[1]])
+        candidates = own + jump(model, own, torch.zeros(3), cond[1][:1].expand(3, -1))
+        stalled = farthest(candidates[None], N_OBS - 1, N_OBS - 1 + steps)[0]
+        start = 0.75 * noise[1][1] + 0.25 * shifted_chunk(first, steps)[1]
+        chained = start + 0.75 * jump(model, start[None], torch.full((1,), 0.25), cond[1][1:])[0]
+        torch.testing.assert_close(second, torch.stack([stalled, chained])[:, N_OBS - 1])
+
+
 def test_the_stall_restart_works_without_chaining_too():
     """Unchained (chain_time 0), a chunk after a stall is drawn from fresh N(0, I), not from the noise given."""
     policy = tiny_policy("flow_unet", num_inference_steps=1, stall_distance=0.5)
@@ -396,6 +426,9 @@ def test_meanflow_jvp_through_the_unet_matches_finite_differences():
         ("flow_unet", {"num_candidates": 2}, "num_candidates must be 1 or an integer >= 4"),
         ("consistency_unet", {"num_candidates": 0}, "num_candidates must be 1 or an integer >= 4"),
         ("flow_unet", {"num_candidates": 4, "noise_correlation": 0.5}, "does not combine with noise_correlation"),
+        ("flow_unet", {"stall_candidates": 0}, "stall_candidates must be an integer >= 1"),
+        ("flow_unet", {"stall_candidates": 4}, "needs stall_distance > 0"),
+        ("ofp_unet", {"stall_candidates": 4, "stall_distance": 0.1, "num_candidates": 4}, "does not combine"),
         ("flow_unet", {"reflow_pairs_path": "p", "reflow_teacher_path": "t"}, "Set one of"),
         ("dmd_unet", {"num_inference_steps": 2}, "one UNet call per chunk"),
         ("dmd_unet", {"dmd_time_min": 0.5, "dmd_time_max": 0.5}, "dmd_time_min < dmd_time_max"),

@@ -1,4 +1,4 @@
-"""Chained sampling, restart after a stall, correlated prior noise and candidates per chunk
+"""Chained sampling, restart after a stall, correlated prior noise and candidates per chunk or after a stall
 (`ChainedSamplingConfig`), for any policy whose sampler can start part-way along its path: what `select_action`
 keeps between the chunks of an episode, where each chunk starts, and which of its candidates is kept.
 
@@ -14,7 +14,7 @@ from torch import Tensor
 
 from lerobot_flowpolicies.common.configuration_unet_policy import ChainedSamplingConfig
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkModel, UnetChunkPolicy
-from lerobot_flowpolicies.flows import broadcast_time, densest, linear_path
+from lerobot_flowpolicies.flows import broadcast_time, densest, farthest, linear_path
 
 
 def shifted_chunk(chunk: Tensor, steps: int) -> Tensor:
@@ -70,6 +70,11 @@ class ChainedSamplingModel(UnetChunkModel):
         """Candidates drawn per chunk, the densest kept (1: off): the config's `num_candidates`."""
         return self.config.num_candidates
 
+    @property
+    def stall_candidates(self) -> int:
+        """Candidates drawn after a stall, the farthest-travelling kept (1: off): the config's `stall_candidates`."""
+        return self.config.stall_candidates
+
     def new_episode(self) -> None:
         self.previous_chunk = self.previous_state = self.previous_noise = None
 
@@ -121,13 +126,35 @@ class ChainedSamplingModel(UnetChunkModel):
         if previous is not None and (isinstance(t0, Tensor) or t0 > 0):  # not an episode's first chunk
             t0_rows = torch.as_tensor(t0, device=x0.device, dtype=x0.dtype).expand(x0.shape[0])
             x0, _ = linear_path(x0, previous, t0_rows)
-        actions = self.solve(x0, global_cond, self.config.num_inference_steps, t_start=t0)
+        if stalled is not None and stalled.any() and self.stall_candidates > 1:
+            actions = self.solve_stall_candidates(x0, global_cond, t0, stalled, generator)
+        else:
+            actions = self.solve(x0, global_cond, self.config.num_inference_steps, t_start=t0)
         if n > 1:
             actions = densest(actions.unflatten(0, (batch_size, n)), neighbours=n // 4)
         if self.chaining:
             self.previous_chunk = shifted_chunk(actions, self.config.n_action_steps) if self.chain_time > 0 else None
             self.previous_state = self.state if self.stall_distance > 0 else None
         return actions
+
+    def solve_stall_candidates(
+        self, x0: Tensor, global_cond: Tensor, t0: Tensor, stalled: Tensor, generator: torch.Generator | None
+    ) -> Tensor:
+        """The chunks (B, horizon, action_dim) from the starts x0 at times t0 (B,), each stalled element's (stalled:
+        (B,) bool) the farthest-travelling of its own and `stall_candidates` - 1 more from fresh N(0, I) at t = 0,
+        all in one batch: B + S (M - 1) rows for S stalled elements."""
+        rows, more = stalled.nonzero()[:, 0], self.stall_candidates - 1
+        fresh = torch.randn((len(rows) * more, *x0.shape[1:]), dtype=x0.dtype, device=x0.device, generator=generator)
+        solved = self.solve(
+            torch.cat([x0, fresh]),
+            torch.cat([global_cond, global_cond[rows].repeat_interleave(more, 0)]),
+            self.config.num_inference_steps,
+            t_start=torch.cat([t0, t0.new_zeros(len(fresh))]),
+        )
+        actions, extra = solved[: len(x0)], solved[len(x0) :].unflatten(0, (len(rows), more))
+        candidates = torch.cat([actions[rows, None], extra], dim=1)  # (S, M, horizon, action_dim)
+        start = self.config.n_obs_steps - 1
+        return actions.index_copy(0, rows, farthest(candidates, start, start + self.config.n_action_steps))
 
 
 class ChainedSamplingPolicy(UnetChunkPolicy):

@@ -107,8 +107,8 @@ class GenerativeUnetConfig(UnetPolicyConfig):
 
 @dataclass
 class ChainedSamplingConfig(GenerativeUnetConfig):
-    """What a policy whose sampler can start part-way along its path adds (`common.chained_sampling`): four
-    inference-time options of the chunks it draws: three of those `select_action` draws in an episode, and one
+    """What a policy whose sampler can start part-way along its path adds (`common.chained_sampling`): five
+    inference-time options of the chunks it draws: four of those `select_action` draws in an episode, and one
     of every chunk.
 
     Args:
@@ -133,12 +133,18 @@ class ChainedSamplingConfig(GenerativeUnetConfig):
             element, so the network calls per chunk stay K; the one kept is the densest among them
             (`flows.densest` with N // 4 neighbours, N >= 4): a plan that most other draws lie close to, not one
             between modes. Not with `noise_correlation`, which keeps one draw's noise across chunks.
+        stall_candidates: candidates after a stall: M >= 1 (1, the default, turns it off; needs `stall_distance`
+            > 0). A chunk drawn after a stall is drawn M times from fresh N(0, I) at t = 0, in the same network
+            call as the episode's other chunks (the batch grows by M - 1 rows per stalled element), and the one
+            whose `n_action_steps` executed actions end farthest from where they begin is kept (`flows.farthest`):
+            a policy holding its robot in place takes its most decisive plan. Not with `num_candidates`.
     """
 
     chain_time: float = 0.0
     stall_distance: float = 0.0
     noise_correlation: float = 0.0
     num_candidates: int = 1
+    stall_candidates: int = 1
 
     def __post_init__(self):
         super().__post_init__()
@@ -152,3 +158,9 @@ class ChainedSamplingConfig(GenerativeUnetConfig):
             raise PolicyConfigError(f"num_candidates must be 1 or an integer >= 4, got {self.num_candidates!r}")
         if self.num_candidates > 1 and self.noise_correlation > 0:
             raise PolicyConfigError("num_candidates > 1 does not combine with noise_correlation > 0")
+        if not (isinstance(self.stall_candidates, int) and self.stall_candidates >= 1):
+            raise PolicyConfigError(f"stall_candidates must be an integer >= 1, got {self.stall_candidates!r}")
+        if self.stall_candidates > 1 and not self.stall_distance > 0:
+            raise PolicyConfigError("stall_candidates > 1 needs stall_distance > 0 (the stall it acts on)")
+        if self.stall_candidates > 1 and self.num_candidates > 1:
+            raise PolicyConfigError("stall_candidates > 1 does not combine with num_candidates > 1")

@@ -52,6 +52,7 @@ class DmdUnetModel(FlowUnetModel):
     stall_distance = 0.0  # and no restart, correlated noise or candidates, which its config does not offer
     noise_correlation = 0.0
     num_candidates = 1
+    stall_candidates = 1
 
     def __init__(self, config: DmdUnetConfig):
         super().__init__(config)

@@ -22,7 +22,7 @@ from lerobot_flowpolicies.flows.one_step_flow import (
 from lerobot_flowpolicies.flows.paths import broadcast_time, linear_path
 from lerobot_flowpolicies.flows.reductions import per_sample_mean
 from lerobot_flowpolicies.flows.samplers import euler, meanflow_sample
-from lerobot_flowpolicies.flows.selection import densest
+from lerobot_flowpolicies.flows.selection import densest, farthest
 from lerobot_flowpolicies.flows.shortcut import sample_shortcut_steps, shortcut_target
 from lerobot_flowpolicies.flows.time_sampling import TIME_DISTRIBUTIONS, sample_meanflow_times, sample_time
 
@@ -39,6 +39,7 @@ __all__ = [
     "distribution_matching_direction",
     "distribution_matching_loss",
     "euler",
+    "farthest",
     "linear_path",
     "meanflow_loss",
     "meanflow_sample",

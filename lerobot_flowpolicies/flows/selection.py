@@ -1,4 +1,5 @@
-"""Choosing one of several samples drawn for the same condition: the one in the densest region among them."""
+"""Choosing one of several samples drawn for the same condition: the one in the densest region among them, or the
+action chunk that travels farthest."""
 
 import torch
 from torch import Tensor
@@ -16,3 +17,10 @@ def densest(candidates: Tensor, neighbours: int) -> Tensor:
     distances = torch.cdist(flat, flat, compute_mode="donot_use_mm_for_euclid_dist")  # (B, N, N)
     radius = distances.kthvalue(neighbours + 1, dim=-1).values  # (B, N): the + 1 skips the candidate itself
     return candidates[torch.arange(batch, device=candidates.device), radius.argmin(dim=-1)]
+
+
+def farthest(candidates: Tensor, start: int, stop: int) -> Tensor:
+    """(B, N, T, D) candidate chunks per batch element -> (B, T, D): each element's candidate whose steps `start` to
+    `stop` - 1 end farthest from where they begin (Euclidean, over D); ties go to the lowest index."""
+    travel = (candidates[:, :, stop - 1] - candidates[:, :, start]).norm(dim=-1)  # (B, N)
+    return candidates[torch.arange(candidates.shape[0], device=candidates.device), travel.argmax(dim=-1)]

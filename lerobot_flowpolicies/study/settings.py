@@ -245,6 +245,17 @@ SETTINGS.update(
         for n in ((4, 16) if base == CANDIDATE_BASES[0] else (16,))
     }
 )
+# candidates after a stall (stall_candidates M): a chunk drawn after a stall is the farthest-travelling of M, for
+# the one-call student as shipped
+SETTINGS.update(
+    {
+        f"{CANDIDATE_BASES[0]}_stallcandidates{m}": (
+            SETTINGS[CANDIDATE_BASES[0]][0],
+            SETTINGS[CANDIDATE_BASES[0]][1] | {"stall_candidates": m},
+        )
+        for m in (4, 16)
+    }
+)
 
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
 # 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
@@ -253,8 +264,8 @@ SETTINGS.update(
 # latter's best one-call setting on the screen, and two calls), chained sampling's best t0 on the 100-episode
 # screen for flow_unet and the consistency student at one call and for the student at each temperature, the
 # chained student's best stall distance on that screen, and OFP's best one-call setting there (self-consistency
-# alone, from its warm start) with the setting it changes, the shipped student's best correlated noise there, and
-# the best two candidate settings there
+# alone, from its warm start) with the setting it changes, the shipped student's best correlated noise there, the
+# best two candidate settings there and the best of candidates after a stall
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
 LARGE_EVAL = (
@@ -294,6 +305,7 @@ LARGE_EVAL = (
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_candidates16",
     "flow_unet_reflow_warm_k1_chained0.25_candidates16",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
 )
 
 
@@ -338,7 +350,7 @@ SETTINGS.update(
 # settings that change only how a trained checkpoint samples (the options of `ChainedSamplingConfig`), added after
 # its training: evaluated at its final checkpoint alone (no learning curve), from the shipped copy where the
 # study's own is gone
-EPISODE_SAMPLING_OPTIONS = ("chain_time", "stall_distance", "noise_correlation", "num_candidates")
+EPISODE_SAMPLING_OPTIONS = ("chain_time", "stall_distance", "noise_correlation", "num_candidates", "stall_candidates")
 FINAL_ONLY = tuple(
     setting for setting, (_, overrides) in SETTINGS.items() if any(key in overrides for key in EPISODE_SAMPLING_OPTIONS)
 )
@@ -381,10 +393,11 @@ SHIPPED_DEFAULTS: dict[str, tuple[str, str]] = {
         "had more successes there but a lower reward",
     ),
     "flow_unet_reflow_warm": (
-        "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
+        "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
         "one call at temperature 0.5, each chunk after an episode's first started at t0 = 0.25 from the previous "
-        "chunk (chained sampling), and drawn afresh where the agent moved less than 0.08 (normalised) since the "
-        "previous chunk: the most successes of its settings on the screen",
+        "chunk (chained sampling), and where the agent moved less than 0.08 (normalised) since the previous chunk "
+        "drawn afresh, 16 times in the same call, the draw whose executed actions travel farthest kept: the most "
+        "successes of its settings on the screen",
     ),
 }
 

@@ -63,6 +63,7 @@ DETAILS_ONLY_500 = (
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_candidates16",
     "flow_unet_reflow_warm_k1_chained0.25_candidates16",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
     *SEEDED_LARGE_EVAL,
 )
 # the report's held-out table: the settings of `CHOSEN_ON_SCREEN` but these, which details.md's alone holds
@@ -74,6 +75,7 @@ DETAILS_ONLY_HELD_OUT = (
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_candidates16",
     "flow_unet_reflow_warm_k1_chained0.25_candidates16",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
     *SEEDED_LARGE_EVAL,
 )
 # the report's own GIFs: diffusion against regression, and the best flow policies at 10 calls and at one
@@ -222,6 +224,7 @@ CHOSEN_ON_SCREEN = {
     f"{CHAINED}_stall0.08_correlated1": f"{CHAINED}_stall0.08",
     f"{CHAINED}_stall0.08_candidates16": f"{CHAINED}_stall0.08",
     "flow_unet_reflow_warm_k1_chained0.25_candidates16": "flow_unet_reflow_warm_k1_chained0.25",
+    f"{CHAINED}_stall0.08_stallcandidates16": f"{CHAINED}_stall0.08",
     **FINALIST_CHANGES,
     **{
         seeded_setting(setting, seed): seeded_setting(changed, seed)
