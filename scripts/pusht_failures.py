@@ -2,10 +2,11 @@
 
     python scripts/pusht_failures.py [--settings S ...] [--wall-px 10] [--zarr PATH]
 
-For each setting (default: the one-call student restarted after a stall, as shipped, flow K = 10 and DDPM-100), the env seeds on which its
-500-episode evaluation (report/results/pusht/<setting>/episodes500_step_<N>.json) stayed below a max reward of
-0.5 are rolled out again, one env at a time (so the policy's noise differs from that evaluation's, the env's
-start does not), from the checkpoint and overrides the study evaluated. Each episode records its max reward,
+For each setting (default: the one-call student restarted after a stall, as shipped, flow K = 10 and
+DDPM-100), the env seeds on which its 500-episode evaluation
+(report/results/pusht/<setting>/episodes500_step_<N>.json) stayed below a max reward of 0.5 are rolled out
+again, one env at a time (so the policy's noise differs from that evaluation's, the env's start does not), from
+the checkpoint and overrides the study evaluated. Each episode records its max reward,
 success, the first step at which the block came within --wall-px of a wall (gym-pusht's walls' inner faces at 7
 and 504 px) and the block's largest distance from where it started. The recorded demonstrations are measured
 the same way: the share of their frames with the block that close to a wall. Writes

@@ -34,6 +34,7 @@ from lerobot_flowpolicies.study.tables import (
     NEAR_MISS,
     REFERENCE,
     SUMMARY_GIFS,
+    failures_table,
     gif_row,
     held_out_table,
     inherited,
@@ -118,6 +119,9 @@ def main() -> None:
         "pusht_gifs": gallery + [gif_row(s, r) for s, r in finals.items() if r.get("gifs")],
         "pusht_gifs_summary": gallery + [gif_row(s, finals[s]) for s in SUMMARY_GIFS if s in finals],
     }
+    failures = REPO / "report/results/pusht_failures.json"
+    if failures.exists():
+        tables["pusht_failures"] = failures_table(json.loads(failures.read_text()))
     for name, rows in tables.items():
         table = "\n".join(rows) + "\n"
         (REPO / f"report/results/{name}.md").write_text(table)

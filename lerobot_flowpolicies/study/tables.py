@@ -57,25 +57,25 @@ DETAILS_ONLY_500 = (
     "consistency_unet_k2",
     "consistency_unet_k1_chained0.75",
     "flow_unet_reflow_warm_k1_chained0.25",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
     "ofp_unet_no_guidance_k1",
     "ofp_unet_no_guidance_k1_chained0.15",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_candidates16",
     "flow_unet_reflow_warm_k1_chained0.25_candidates16",
-    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
     *SEEDED_LARGE_EVAL,
 )
 # the report's held-out table: the settings of `CHOSEN_ON_SCREEN` but these, which details.md's alone holds
 DETAILS_ONLY_HELD_OUT = (
     "ofp_unet_no_guidance_k1_chained0.15",
+    "dmd_unet_k1_temperature0.5",
     "flow_unet_k1_chained0.75",
     "flow_unet_reflow_warm_k1_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_candidates16",
     "flow_unet_reflow_warm_k1_chained0.25_candidates16",
-    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
     *SEEDED_LARGE_EVAL,
 )
 # the report's own GIFs: diffusion against regression, and the best flow policies at 10 calls and at one
@@ -341,3 +341,21 @@ def write_block(report: Path, name: str, table: str) -> None:
     start, end = f"<!-- {name} -->", f"<!-- /{name} -->"
     head, rest = report.read_text().split(start, 1)
     report.write_text(head + start + "\n" + table + end + rest.split(end, 1)[1])
+
+
+def failures_table(failures: dict) -> list[str]:
+    """scripts/pusht_failures.py's counts (results/pusht_failures.json), a row per setting: of its far-off env
+    seeds on 500 episodes, those far off again when rolled out once more, and what their block did."""
+    still = f"block_moved_less_than_{failures['still_px']:g}_px"
+    rows = [
+        f"| setting | far off on 500 episodes | far off again | of those: block at a wall from the start "
+        f"| pushed to a wall | block moved < {failures['still_px']:g} px |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for setting, entry in failures["settings"].items():
+        c = entry["counts"]
+        rows.append(
+            f"| {setting} | {c['far_off_in_evaluation']} | {c['far_off_again']} | {c['block_at_wall_from_the_start']} "
+            f"| {c['block_pushed_to_a_wall']} | {c[still]} |"
+        )
+    return rows
