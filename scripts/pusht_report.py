@@ -114,7 +114,7 @@ def main() -> None:
         "pusht_500": large_eval_table(large, RESULTS),
         "pusht_500_summary": large_eval_table({s: r for s, r in large.items() if s not in DETAILS_ONLY_500}, RESULTS),
         "pusht_held_out": held_out_table(large),
-        "pusht_held_out_summary": held_out_table({s: r for s, r in large.items() if s not in DETAILS_ONLY_HELD_OUT}),
+        "pusht_held_out_summary": held_out_table(large, hidden=DETAILS_ONLY_HELD_OUT),
         "pusht_seeds": seed_table(finals),
         "pusht_gifs": gallery + [gif_row(s, r) for s, r in finals.items() if r.get("gifs")],
         "pusht_gifs_summary": gallery + [gif_row(s, finals[s]) for s in SUMMARY_GIFS if s in finals],

@@ -152,6 +152,24 @@ def test_chained_sampling_starts_each_chunk_of_an_episode_after_the_first_from_t
         assert dmd.diffusion.previous_chunk is None
 
 
+def stall_episode(policy, noise: list[torch.Tensor]) -> tuple:
+    """Two envs, neither moving for the first chunk (drawn from noise[0]), then env 1 moved: (the first chunk,
+    the second chunk's first executed action, drawn from noise[1] after torch.manual_seed(5), the two chunks'
+    conditions, the moved observation)."""
+    model, steps = policy.diffusion, policy.config.n_action_steps
+    still = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
+    moved = still | {"observation.state": still["observation.state"] + torch.tensor([[0.0], [1.0]])}  # env 1 only
+    cond = [
+        model.encode_observations({key: torch.stack([a[key], b[key]], dim=1) for key in still})
+        for a, b in [(still, still), (still, moved)]
+    ]
+    first = noise[0] + jump(model, noise[0], torch.zeros(2), cond[0])
+    for _ in range(steps):
+        policy.select_action(dict(still), noise=noise[0])
+    torch.manual_seed(5)
+    return first, policy.select_action(dict(moved), noise=noise[1]), cond, moved
+
+
 @pytest.mark.parametrize("policy_type", ["flow_unet", "consistency_unet", "ofp_unet"])
 def test_a_chunk_after_a_stall_is_drawn_afresh_and_the_others_stay_chained(policy_type):
     """stall_distance: an env whose robot state moved less than it since the previous chunk draws the next from
@@ -159,19 +177,9 @@ def test_a_chunk_after_a_stall_is_drawn_afresh_and_the_others_stay_chained(polic
     policy = tiny_policy(policy_type, num_inference_steps=1, chain_time=0.25, stall_distance=0.5)
     policy.config.sampling_temperature = 0.5
     model, steps = policy.diffusion, policy.config.n_action_steps
-    still = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
-    moved = still | {"observation.state": still["observation.state"] + torch.tensor([[0.0], [1.0]])}  # env 1 only
     noise = [0.5 * torch.randn(2, HORIZON, 2) for _ in range(2)]
     with torch.no_grad():
-        cond = [
-            model.encode_observations({key: torch.stack([a[key], b[key]], dim=1) for key in still})
-            for a, b in [(still, still), (still, moved)]
-        ]
-        first = noise[0] + jump(model, noise[0], torch.zeros(2), cond[0])
-        for _ in range(steps):
-            policy.select_action(dict(still), noise=noise[0])
-        torch.manual_seed(5)
-        second = policy.select_action(dict(moved), noise=noise[1])
+        first, second, cond, moved = stall_episode(policy, noise)
         torch.manual_seed(5)
         fresh = torch.randn(2, HORIZON, 2)
         start = torch.stack([fresh[0], 0.75 * noise[1][1] + 0.25 * shifted_chunk(first, steps)[1]])
@@ -279,19 +287,9 @@ def test_after_a_stall_the_farthest_travelling_of_its_candidates_is_kept_in_the_
     N(0, I) at t = 0; the one that moved stays chained; one network call for both."""
     policy = tiny_policy(policy_type, num_inference_steps=1, chain_time=0.25, stall_distance=0.5, stall_candidates=3)
     model, steps = policy.diffusion, policy.config.n_action_steps
-    still = {key: value[:, -1] for key, value in fork_batch(2).items() if key.startswith("observation.")}
-    moved = still | {"observation.state": still["observation.state"] + torch.tensor([[0.0], [1.0]])}  # env 1 only
     noise = [torch.randn(2, HORIZON, 2) for _ in range(2)]
     with torch.no_grad():
-        cond = [
-            model.encode_observations({key: torch.stack([a[key], b[key]], dim=1) for key in still})
-            for a, b in [(still, still), (still, moved)]
-        ]
-        first = noise[0] + jump(model, noise[0], torch.zeros(2), cond[0])
-        for _ in range(steps):
-            policy.select_action(dict(still), noise=noise[0])
-        torch.manual_seed(5)
-        second = policy.select_action(dict(moved), noise=noise[1])
+        first, second, cond, _ = stall_episode(policy, noise)
         assert policy.nfe_per_chunk == 1
         torch.manual_seed(5)
         fresh, extra = torch.randn(2, HORIZON, 2), torch.randn(2, HORIZON, 2)

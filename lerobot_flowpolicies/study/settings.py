@@ -246,14 +246,22 @@ SETTINGS.update(
     }
 )
 # candidates after a stall (stall_candidates M): a chunk drawn after a stall is the farthest-travelling of M, for
-# the one-call student as shipped
+# the restarted student at M = 4, 16 and 64, and at M = 16 for the same student chained and restarted at T = 0.75
+# and 1 and for flow_unet at one call, chained at its t0 = 0.75 and restarted at the same d (and with M = 1)
+STALL_CANDIDATES = {  # chained setting -> M
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25": (4, 16, 64),
+    "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": (16,),
+    "flow_unet_reflow_warm_k1_chained0.25": (16,),
+    "flow_unet_k1_chained0.75": (1, 16),
+}
 SETTINGS.update(
     {
-        f"{CANDIDATE_BASES[0]}_stallcandidates{m}": (
-            SETTINGS[CANDIDATE_BASES[0]][0],
-            SETTINGS[CANDIDATE_BASES[0]][1] | {"stall_candidates": m},
+        f"{base}_stall0.08" + (f"_stallcandidates{m}" if m > 1 else ""): (
+            SETTINGS[base][0],
+            SETTINGS[base][1] | {"stall_distance": 0.08, "stall_candidates": m},
         )
-        for m in (4, 16)
+        for base, counts in STALL_CANDIDATES.items()
+        for m in counts
     }
 )
 
@@ -265,7 +273,7 @@ SETTINGS.update(
 # screen for flow_unet and the consistency student at one call and for the student at each temperature, the
 # chained student's best stall distance on that screen, and OFP's best one-call setting there (self-consistency
 # alone, from its warm start) with the setting it changes, the shipped student's best correlated noise there, the
-# best two candidate settings there and the best of candidates after a stall
+# best two candidate settings there and the best two of candidates after a stall
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
 LARGE_EVAL = (
@@ -306,6 +314,7 @@ LARGE_EVAL = (
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_candidates16",
     "flow_unet_reflow_warm_k1_chained0.25_candidates16",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
+    "flow_unet_k1_chained0.75_stall0.08_stallcandidates16",
 )
 
 

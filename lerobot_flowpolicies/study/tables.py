@@ -64,12 +64,14 @@ DETAILS_ONLY_500 = (
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_candidates16",
     "flow_unet_reflow_warm_k1_chained0.25_candidates16",
+    "flow_unet_k1_chained0.75_stall0.08_stallcandidates16",
     *SEEDED_LARGE_EVAL,
 )
 # the report's held-out table: the settings of `CHOSEN_ON_SCREEN` but these, which details.md's alone holds
 DETAILS_ONLY_HELD_OUT = (
     "ofp_unet_no_guidance_k1_chained0.15",
     "dmd_unet_k1_temperature0.5",
+    "consistency_unet_k1_chained0.75",
     "flow_unet_k1_chained0.75",
     "flow_unet_reflow_warm_k1_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
@@ -225,6 +227,7 @@ CHOSEN_ON_SCREEN = {
     f"{CHAINED}_stall0.08_candidates16": f"{CHAINED}_stall0.08",
     "flow_unet_reflow_warm_k1_chained0.25_candidates16": "flow_unet_reflow_warm_k1_chained0.25",
     f"{CHAINED}_stall0.08_stallcandidates16": f"{CHAINED}_stall0.08",
+    "flow_unet_k1_chained0.75_stall0.08_stallcandidates16": "flow_unet_k1_chained0.75",
     **FINALIST_CHANGES,
     **{
         seeded_setting(setting, seed): seeded_setting(changed, seed)
@@ -244,17 +247,17 @@ def held_out(result: dict) -> dict:
     }
 
 
-def held_out_table(results: dict[str, dict]) -> list[str]:
-    """Each `CHOSEN_ON_SCREEN` setting with 500-episode results, on the env seeds the screen did not use: its
-    success, average max reward and failures (`outcome_cells`), paired with the setting it changes and with
-    DDPM-100 (`sign_test_cells`)."""
+def held_out_table(results: dict[str, dict], hidden: tuple[str, ...] = ()) -> list[str]:
+    """Each `CHOSEN_ON_SCREEN` setting with 500-episode results but those `hidden`, on the env seeds the screen
+    did not use: its success, average max reward and failures (`outcome_cells`), paired with the setting it
+    changes (shown or not) and with DDPM-100 (`sign_test_cells`)."""
     rows = [
         f"| setting | changes | env seeds | success % (68% interval) | avg max reward | failed, max reward >= "
         f"{NEAR_MISS} | failed, < {FAR_OFF} | only this one | only the one it changes | sign test p "
         f"| only this one | only {REFERENCE} | sign test p |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    chosen = {s: base for s, base in CHOSEN_ON_SCREEN.items() if s in results and base in results}
+    chosen = {s: base for s, base in CHOSEN_ON_SCREEN.items() if s in results and base in results and s not in hidden}
     if REFERENCE not in results:
         return rows
     reference = held_out(results[REFERENCE])
