@@ -25,9 +25,9 @@ from tqdm import tqdm
 
 from lerobot_flowpolicies.datasets.pusht_state import make_pusht_env, place_state, wall_distance
 from lerobot_flowpolicies.datasets.pusht_zarr import load_pusht_zarr
-from lerobot_flowpolicies.study.evaluation import load_policy, trained_policy_fields
+from lerobot_flowpolicies.study.evaluation import load_policy
 from lerobot_flowpolicies.study.runner import Study
-from lerobot_flowpolicies.study.settings import LARGE_EVAL_PREFIX, SETTINGS, SHIPPED_DEFAULTS, as_trained
+from lerobot_flowpolicies.study.settings import LARGE_EVAL_PREFIX, SETTINGS, SHIPPED_DEFAULTS
 from lerobot_flowpolicies.study.tables import FAR_OFF
 
 REPO = Path(__file__).resolve().parents[1]
@@ -43,7 +43,7 @@ EPISODE_STEPS = 300
 
 def rollout(policy, pre, post, env_seed: int, wall_px: float) -> dict:
     """One episode of `policy` from env seed `env_seed`, its noise seeded with it."""
-    env = make_pusht_env(max_episode_steps=EPISODE_STEPS)
+    env = make_pusht_env()
     obs, _ = env.reset(seed=env_seed)
     policy.reset()
     torch.manual_seed(env_seed)
@@ -113,12 +113,8 @@ def main() -> None:
     out |= {"wall_px": args.wall_px, "still_px": args.still_px}
     out["demonstration_frames_at_wall"] = demonstrations_at_wall(args.zarr, args.wall_px)
     for setting in args.settings:
-        run, overrides = SETTINGS[setting]
         step, seeds = far_off_seeds(setting)
-        checkpoint = study.trained_checkpoint(run, step)
-        if checkpoint != study.checkpoint(run, step):
-            overrides = as_trained(run, overrides, trained_policy_fields(checkpoint))
-        policy, pre, post = load_policy(checkpoint, overrides)
+        policy, pre, post = load_policy(*study.setting_checkpoint(setting, step))
         rows = [rollout(policy, pre, post, seed, args.wall_px) for seed in tqdm(seeds, desc=setting)]
         out["settings"][setting] = {"step": step, "episodes": rows}
     for setting, entry in out["settings"].items():

@@ -118,7 +118,8 @@ class ChainedSamplingModel(UnetChunkModel):
                 previous = previous.repeat_interleave(n, 0)
         t0: float | Tensor = self.chain_time if previous is not None and previous.shape == x0.shape else 0.0
         stalled = self.stalled(batch_size)
-        if stalled is not None and stalled.any():  # unchained, fresh N(0, I) at t = 0 (temperature 1, whatever T)
+        restarting = stalled is not None and bool(stalled.any())
+        if restarting:  # unchained, fresh N(0, I) at t = 0 (temperature 1, whatever T)
             stalled = stalled.repeat_interleave(n)
             fresh = torch.randn(x0.shape, dtype=x0.dtype, device=x0.device, generator=generator)
             x0 = torch.where(broadcast_time(stalled, x0), fresh, x0)
@@ -126,7 +127,7 @@ class ChainedSamplingModel(UnetChunkModel):
         if previous is not None and (isinstance(t0, Tensor) or t0 > 0):  # not an episode's first chunk
             t0_rows = torch.as_tensor(t0, device=x0.device, dtype=x0.dtype).expand(x0.shape[0])
             x0, _ = linear_path(x0, previous, t0_rows)
-        if stalled is not None and stalled.any() and self.stall_candidates > 1:
+        if restarting and self.stall_candidates > 1:
             actions = self.solve_stall_candidates(x0, global_cond, t0, stalled, generator)
         else:
             actions = self.solve(x0, global_cond, self.config.num_inference_steps, t_start=t0)

@@ -339,15 +339,24 @@ class Study:
             self.train(run, steps, budget, stop_at=None if missing else teacher_step)
         self.evaluate_ready(run, steps)
 
+    def setting_checkpoint(self, setting: str, step: int) -> tuple[Path, dict]:
+        """(checkpoint, overrides) that evaluate `setting` at `step`: `trained_checkpoint`, and the setting's
+        overrides, made `as_trained` where that is the shipped copy, whose config's defaults are not as trained."""
+        run, overrides = SETTINGS[setting]
+        checkpoint = self.trained_checkpoint(run, step)
+        if checkpoint != self.checkpoint(run, step):
+            overrides = as_trained(run, overrides, trained_policy_fields(checkpoint))
+        return checkpoint, overrides
+
     def evaluate(self, setting: str, step: int, n_episodes: int, final: bool) -> None:
         """Evaluate `setting` at `step` on `n_episodes` from env seed `EVAL_SEED`, unless its result exists or its
         checkpoint (`trained_checkpoint`) does not; `final`: also keep GIFs of its first two rollouts."""
-        run, overrides = SETTINGS[setting]
-        path, checkpoint = self.result_path(setting, step, n_episodes), self.trained_checkpoint(run, step)
-        if path.exists() or not checkpoint.is_dir():
+        run, path = SETTINGS[setting][0], self.result_path(setting, step, n_episodes)
+        if path.exists():
             return
-        if checkpoint != self.checkpoint(run, step):  # the shipped copy, whose config's defaults are not as trained
-            overrides = as_trained(run, overrides, trained_policy_fields(checkpoint))
+        checkpoint, overrides = self.setting_checkpoint(setting, step)
+        if not checkpoint.is_dir():
+            return
         out = self.work / "eval" / setting / f"{step:06d}_{n_episodes}"
         shutil.rmtree(out, ignore_errors=True)
         cmd = lerobot_eval_command(
