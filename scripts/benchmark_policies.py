@@ -5,7 +5,8 @@
 
 All settings use the CPU keypoint config (configs/pusht_keypoints_cpu.json: UNet (64, 128, 256), batch 64)
 on the local Push-T keypoint dataset, measured as `lerobot_flowpolicies.study.benchmark` says (the reflow
-pairs table is random; latency is the median of `--calls` calls). `--settings` measures some settings only (a
+pairs table is random; latency is the median of `--calls` calls, and a setting that restarts after a stall also
+gets that of a chunk drawn right after one). `--settings` measures some settings only (a
 training seed's repeat is never measured: its network and sampler are its run's); compare rows of one output
 only, since hosts differ between runs.
 Writes <output>.json and <output>.md (default report/results/benchmark_cpu.{json,md}).
@@ -28,6 +29,12 @@ from lerobot_flowpolicies.study.settings import REPEATS, SETTINGS
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = json.loads((REPO / "configs/pusht_keypoints_cpu.json").read_text())
 DEFAULT_OUTPUT = REPO / "report/results/benchmark_cpu"
+
+
+def stalled_cell(row: dict) -> str:
+    """The markdown cell of a row's latency of a chunk drawn right after a stall (empty where not measured)."""
+    latency = row.get("stalled_chunk_latency_ms_median")
+    return " |" if latency is None else f" {latency:.1f} ms |"
 
 
 def main() -> None:
@@ -76,15 +83,18 @@ def main() -> None:
     out = {"machine": machine, "torch": torch.__version__, "command": command, "rows": rows}
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.with_suffix(".json").write_text(json.dumps(out, indent=1))
+    stalled = any("stalled_chunk_latency_ms_median" in r for r in rows)
     lines = [
         f"Machine: {machine}; command: `{out['command']}`",
         "",
-        "| setting | NFE / chunk | train step (batch 64) | train steps/s | chunk latency, batch 1 (median) | p90 |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| setting | NFE / chunk | train step (batch 64) | train steps/s | chunk latency, batch 1 (median) | p90 |"
+        + (" chunk after a stall (median) |" if stalled else ""),
+        "|---|---:|---:|---:|---:|---:|" + ("---:|" if stalled else ""),
     ]
     lines += [
         f"| {r['setting']} | {r['nfe_per_chunk']} | {1000 * r['train_step_s']:.0f} ms | {r['train_steps_per_s']:.1f} | "
         f"{r['chunk_latency_ms_median']:.1f} ms | {r['chunk_latency_ms_p90']:.1f} ms |"
+        + (stalled_cell(r) if stalled else "")
         for r in rows
     ]
     args.output.with_suffix(".md").write_text("\n".join(lines) + "\n")

@@ -11,10 +11,11 @@ import pytest
 import torch
 from conftest import load_script
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from policy_helpers import tiny_config
+from policy_helpers import fork_batch, tiny_config, tiny_policy
 
 from lerobot_flowpolicies.common.configuration_unet_policy import ChainedSamplingConfig, GenerativeUnetConfig
 from lerobot_flowpolicies.study import runner
+from lerobot_flowpolicies.study.benchmark import stalled_chunk_latencies
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
 from lerobot_flowpolicies.study.runner import Study, evaluation_points, settings_of, write_result
 from lerobot_flowpolicies.study.settings import EPISODE_SAMPLING_OPTIONS, FINAL_ONLY, LARGE_EVAL, SETTINGS, run_steps
@@ -413,3 +414,16 @@ def test_a_distilled_run_counts_the_training_of_the_runs_it_builds_on(tmp_path):
     assert inherited(tmp_path, "flow_unet_reflow_warm") == {"steps": 15_000, "wall_s": 45.0}
     assert inherited(tmp_path, "ofp_unet") == {"steps": 20_000, "wall_s": 65.0}
     assert inherited(tmp_path, "consistency_unet_ddpm") == {"steps": 40_000, "wall_s": 135.0}
+
+
+def test_the_benchmark_times_the_chunks_drawn_right_after_a_stall_with_all_their_candidates():
+    """stalled_chunk_latencies: an observation held, every chunk after the episode's first restarts on
+    `stall_candidates` rows in one UNet call, and only those calls are timed (after 5 warm-up chunks)."""
+    policy = tiny_policy("flow_unet", num_inference_steps=1, chain_time=0.25, stall_distance=0.5, stall_candidates=4)
+    rows = []
+    policy.diffusion.unet.register_forward_hook(lambda module, args, output: rows.append(args[0].shape[0]))
+    obs = {key: value[:, -1] for key, value in fork_batch(1).items() if key.startswith("observation.")}
+    with torch.no_grad():
+        latencies = stalled_chunk_latencies(policy, obs, 3)
+    assert len(latencies) == 3 and min(latencies) > 0
+    assert rows == [1] + [4] * 8

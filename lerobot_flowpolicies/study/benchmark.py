@@ -2,8 +2,9 @@
 
 Speed does not depend on the weights, so policies are built fresh from the keypoint config. Train step:
 preprocessor + forward + backward + Adam on a batch of real windows (data loading excluded), after 3 warm-up
-steps. Latency: `predict_action_chunk` at batch 1, after 5 warm-up calls. NFE: UNet calls per chunk, counted by a
-forward hook on the UNet (so LeRobot's diffusion is counted the same way).
+steps. Latency: `predict_action_chunk` at batch 1, after 5 warm-up calls; for a setting that restarts after a stall
+(`stall_distance` > 0), also the chunks `select_action` draws right after one (`stalled_chunk_latencies`). NFE: UNet
+calls per chunk, counted by a forward hook on the UNet (so LeRobot's diffusion is counted the same way).
 """
 
 import statistics
@@ -27,6 +28,20 @@ def policy_config(config: dict, policy_type: str, overrides: dict) -> PreTrained
     return PreTrainedConfig.get_choice_class(policy_type)(**(fields | overrides))
 
 
+def stalled_chunk_latencies(policy, obs: dict[str, torch.Tensor], calls_n: int) -> list[float]:
+    """Seconds of each of `calls_n` chunks that `select_action` draws right after a stall, after 5 warm-up chunks:
+    one observation (B = 1) held, so that the robot never moves and every chunk after an episode's first restarts
+    (with `stall_candidates` > 1, on that many rows)."""
+    policy.reset()
+    steps, latencies = policy.config.n_action_steps, []
+    for i in range((calls_n + 6) * steps):
+        start = time.perf_counter()
+        policy.select_action(dict(obs))
+        if i % steps == 0 and i >= 6 * steps:  # a call that drew a chunk, not the episode's first or a warm-up
+            latencies.append(time.perf_counter() - start)
+    return latencies
+
+
 def benchmark_setting(
     setting: str,
     config: dict,
@@ -37,10 +52,12 @@ def benchmark_setting(
     calls_n: int,
 ) -> dict:
     """Median train step (batches of 64 of `windows`), median and p90 chunk latency over `calls_n` calls, and NFE
-    of `setting`, its policy built from `config` with `pairs` as its reflow pairs table where it trains on one."""
+    of `setting`, its policy built from `config` with `pairs` as its reflow pairs table where it trains on one (and
+    fresh weights where it starts from another run's)."""
     run, eval_overrides = SETTINGS[setting]
     policy_type, train_overrides = TRAININGS[run]
     overrides = {k: (str(pairs) if v == "{pairs}" else v) for k, v in (train_overrides | eval_overrides).items()}
+    overrides.pop("pretrained_path", None)  # a warm start's first weights: fresh ones time the same
     cfg = policy_config(config, policy_type, overrides)
     policy = make_policy(cfg, ds_meta=meta)
     pre, _ = make_pre_post_processors(cfg, dataset_stats=meta.stats)
@@ -70,12 +87,18 @@ def benchmark_setting(
             policy.predict_action_chunk(obs)
             if i >= 5:
                 latencies.append(time.perf_counter() - start)
-    return {
+        nfe = counter.calls
+        restarts = getattr(cfg, "stall_distance", 0) > 0
+        stalled = stalled_chunk_latencies(policy, {k: v[:, -1] for k, v in obs.items()}, calls_n) if restarts else []
+    row = {
         "setting": setting,
         "policy_type": policy_type,
-        "nfe_per_chunk": counter.calls,
+        "nfe_per_chunk": nfe,
         "train_step_s": statistics.median(step_times),
         "train_steps_per_s": 1 / statistics.median(step_times),
         "chunk_latency_ms_median": 1000 * statistics.median(latencies),
         "chunk_latency_ms_p90": 1000 * statistics.quantiles(latencies, n=10)[-1],
     }
+    if restarts:
+        row["stalled_chunk_latency_ms_median"] = 1000 * statistics.median(stalled)
+    return row
