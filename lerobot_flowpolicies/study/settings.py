@@ -318,17 +318,28 @@ LARGE_EVAL = (
 )
 
 
+def nfe(setting: str) -> int:
+    """Network calls per action chunk of `setting`: its `num_inference_steps`, else 1 (regression)."""
+    return SETTINGS[setting][1].get("num_inference_steps", 1)
+
+
 # every run trains with TRAINING_SEED; the runs and settings of SEEDED repeat with each of EXTRA_SEEDS
-# (`seeded`): DDPM-100 and the one-step finalist, the warm-started student with a teacher of the same seed
+# (`seeded`): DDPM-100 and the one-call finalists, flow_unet's own network chained with candidates after a stall
+# and the warm-started student (with a teacher of the same seed)
 TRAINING_SEED = 1000
 EXTRA_SEEDS = (1001, 1002)
 SEEDED = {
     "diffusion": ("diffusion_ddpm100",),
-    REFLOW_TEACHER: ("flow_unet_k10",),
+    REFLOW_TEACHER: (
+        "flow_unet_k10",
+        "flow_unet_k1_chained0.75",
+        "flow_unet_k1_chained0.75_stall0.08_stallcandidates16",
+    ),
     "flow_unet_reflow_warm": (
         "flow_unet_reflow_warm_k1_temperature0.5",
         "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
         "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
+        "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
     ),
 }
 
@@ -364,10 +375,13 @@ FINAL_ONLY = tuple(
     setting for setting, (_, overrides) in SETTINGS.items() if any(key in overrides for key in EPISODE_SAMPLING_OPTIONS)
 )
 
-# the one-call finalist's other seeds on 500 episodes too: the chained student (with and without the stall
-# restart) and the student it changes
+# the one-call finalists' other seeds on 500 episodes too: each one-call setting of SEEDED
 SEEDED_LARGE_EVAL = tuple(
-    seeded_setting(setting, seed) for setting in SEEDED["flow_unet_reflow_warm"] for seed in EXTRA_SEEDS
+    seeded_setting(setting, seed)
+    for run in (REFLOW_TEACHER, "flow_unet_reflow_warm")
+    for setting in SEEDED[run]
+    if nfe(setting) == 1
+    for seed in EXTRA_SEEDS
 )
 LARGE_EVAL += SEEDED_LARGE_EVAL
 
@@ -417,11 +431,6 @@ def as_trained(run: str, overrides: dict, trained_policy: dict) -> dict:
     train config's policy fields)."""
     defaults = SETTINGS[SHIPPED_DEFAULTS[run][0]][1] if run in SHIPPED_DEFAULTS else {}
     return overrides | {key: trained_policy[key] for key in defaults if key not in overrides}
-
-
-def nfe(setting: str) -> int:
-    """Network calls per action chunk of `setting`: its `num_inference_steps`, else 1 (regression)."""
-    return SETTINGS[setting][1].get("num_inference_steps", 1)
 
 
 def policy_flags(overrides: dict) -> list[str]:
