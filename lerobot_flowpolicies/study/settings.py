@@ -247,12 +247,14 @@ SETTINGS.update(
 )
 # candidates after a stall (stall_candidates M): a chunk drawn after a stall is the farthest-travelling of M, for
 # the restarted student at M = 4, 16 and 64, and at M = 16 for the same student chained and restarted at T = 0.75
-# and 1 and for flow_unet at one call, chained at its t0 = 0.75 and restarted at the same d (and with M = 1)
+# and 1, for flow_unet at one call, chained at its t0 = 0.75 and restarted at the same d (and with M = 1), and for
+# the consistency student chained at its t0 = 0.75 (the highest average max reward of the one-call settings)
 STALL_CANDIDATES = {  # chained setting -> M
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25": (4, 16, 64),
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": (16,),
     "flow_unet_reflow_warm_k1_chained0.25": (16,),
     "flow_unet_k1_chained0.75": (1, 16),
+    "consistency_unet_k1_chained0.75": (16,),
 }
 SETTINGS.update(
     {

@@ -41,6 +41,7 @@ DETAILS_ONLY_500 = (
     "diffusion_ddim1",
     "diffusion_ddim2",
     "diffusion_ddim4",
+    "flow_unet_k2",
     "flow_unet_k1_chained0.75",
     "flow_unet_k10_temperature0.5",
     "flow_unet_k1_temperature0.5",
@@ -58,6 +59,7 @@ DETAILS_ONLY_500 = (
     "consistency_unet_k1_chained0.75",
     "flow_unet_reflow_warm_k1_chained0.25",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25",
     "ofp_unet_no_guidance_k1",
     "ofp_unet_no_guidance_k1_chained0.15",
@@ -210,9 +212,14 @@ def large_eval_table(results: dict[str, dict], results_dir: Path) -> list[str]:
 
 
 SCREEN_EPISODES = 100  # the first env seeds of a 500-episode evaluation: the 100-episode screen's
-# the one-call finalist's settings, repeated with each training seed -> the setting each changes
+# the one-call finalists' settings, repeated with each training seed -> the setting each changes
 CHAINED = "flow_unet_reflow_warm_k1_temperature0.5_chained0.25"
-FINALIST_CHANGES = {CHAINED: "flow_unet_reflow_warm_k1_temperature0.5", f"{CHAINED}_stall0.08": CHAINED}
+FINALIST_CHANGES = {
+    CHAINED: "flow_unet_reflow_warm_k1_temperature0.5",
+    f"{CHAINED}_stall0.08": CHAINED,
+    f"{CHAINED}_stall0.08_stallcandidates16": f"{CHAINED}_stall0.08",
+    "flow_unet_k1_chained0.75_stall0.08_stallcandidates16": "flow_unet_k1_chained0.75",
+}
 # settings chosen on the screen -> the setting each changes; both, and DDPM-100, compared on the env seeds the
 # screen did not use
 CHOSEN_ON_SCREEN = {
@@ -226,8 +233,6 @@ CHOSEN_ON_SCREEN = {
     f"{CHAINED}_stall0.08_correlated1": f"{CHAINED}_stall0.08",
     f"{CHAINED}_stall0.08_candidates16": f"{CHAINED}_stall0.08",
     "flow_unet_reflow_warm_k1_chained0.25_candidates16": "flow_unet_reflow_warm_k1_chained0.25",
-    f"{CHAINED}_stall0.08_stallcandidates16": f"{CHAINED}_stall0.08",
-    "flow_unet_k1_chained0.75_stall0.08_stallcandidates16": "flow_unet_k1_chained0.75",
     **FINALIST_CHANGES,
     **{
         seeded_setting(setting, seed): seeded_setting(changed, seed)
