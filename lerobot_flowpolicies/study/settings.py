@@ -380,8 +380,8 @@ FINAL_ONLY = tuple(
 # the one-call finalists' other seeds on 500 episodes too: each one-call setting of SEEDED
 SEEDED_LARGE_EVAL = tuple(
     seeded_setting(setting, seed)
-    for run in (REFLOW_TEACHER, "flow_unet_reflow_warm")
-    for setting in SEEDED[run]
+    for names in SEEDED.values()
+    for setting in names
     if nfe(setting) == 1
     for seed in EXTRA_SEEDS
 )
