@@ -53,7 +53,9 @@ def test_wasserstein_of_a_set_with_itself_is_zero_and_of_a_shift_is_the_shift():
 
 def test_data_is_fixed_by_the_seed_and_repeats_the_target():
     a, b = ToyData.make(seed=3), ToyData.make(seed=3)
-    assert torch.equal(a.x0, b.x0) and torch.equal(a.x1, b.x1) and not torch.equal(a.x0, a.fresh_noise)
+    assert torch.equal(a.x0, b.x0) and torch.equal(a.x1, b.x1) and torch.equal(a.fresh_noise, b.fresh_noise)
+    assert a.fresh_noise.shape == (10, 3000, 2) and not torch.equal(a.fresh_noise[0], a.fresh_noise[1])
+    assert not torch.equal(a.x0, a.fresh_noise[0])
     assert a.x0.shape == a.x1.shape == (3000, 2) and len(a.target_points) == 150
     assert len(torch.unique(a.x1, dim=0)) == 150
 
@@ -110,8 +112,19 @@ def test_run_quick_writes_every_figure_and_the_table(tmp_path):
     table = json.loads((tmp_path / "res" / "toy_flows.json").read_text())["table"]
     assert {r["method"] for r in table} == set(methods) | {"ours", "dmd"}
     assert all(r["w2_fixed_x0"] > 0 and r["w1_fresh_noise"] > 0 for r in table)
+    for r in table:  # the fresh-noise columns are the mean and spread of 2 draws
+        assert len(r["w2_fresh_noise_draws"]) == 2
+        assert r["w2_fresh_noise"] == pytest.approx(sum(r["w2_fresh_noise_draws"]) / 2)
+        assert r["w2_fresh_noise_sd"] == pytest.approx(abs(np.diff(r["w2_fresh_noise_draws"])[0]) / 2**0.5)
+    fm_1000 = next(r for r in table if r["method"] == "fm" and r["nfe"] == 1000)
+    paired = {r["method"]: r for r in results["one_step_against_flow_matching"]}
+    assert set(paired) == {r["method"] for r in table if r["nfe"] == 1} - {"fm"}
+    ours = next(r for r in table if r["method"] == "ours")
+    differences = np.subtract(ours["w2_fresh_noise_draws"], fm_1000["w2_fresh_noise_draws"])
+    assert paired["ours"]["w2_difference"] == pytest.approx(differences.mean())
+    assert paired["ours"]["draws_lower"] == int((differences < 0).sum())
     assert "| ours: OT generator (1 step) | 1 |" in (tmp_path / "res" / "toy_flows.md").read_text()
-    assert results["floor"]["n"] == 500
+    assert results["floor"]["n"] == 500 and len(results["floor"]["w2_draws"]) == 2
 
 
 def test_a_consistency_student_starts_as_its_velocity_teacher_for_every_jump():

@@ -6,7 +6,8 @@ A variant is TARGET:WEIGHT. TARGET is what each generated batch is transported t
 256 target points drawn with replacement (exact plan, a permutation), or `full`, all the distinct target
 points (exact plan, barycentric partners); run.py uses the default, full:1. WEIGHT is the debiasing weight, the
 multiple of the W2^2 between two independent generated batches that is subtracted. Prints W2 from the
-fixed x0 and from fresh noise, and writes report/results/toy_ablation_ours.json.
+fixed x0 and from the first draw of fresh noise (run.py averages over 10), and writes
+report/results/toy_ablation_ours.json.
 """
 
 import argparse
@@ -47,7 +48,7 @@ def main() -> None:
         train_ot_generator(model, data, cfg, target=target, debias_weight=float(weight))
         with torch.no_grad():
             fixed = wasserstein(generate_one_step(model, data.x0), data.x1)
-            fresh = wasserstein(generate_one_step(model, data.fresh_noise), data.x1)
+            fresh = wasserstein(generate_one_step(model, data.fresh_noise[0]), data.x1)
         seconds = time.perf_counter() - start
         rows.append({"variant": variant, "w2_fixed_x0": fixed, "w2_fresh": fresh, "train_s": seconds})
         print(f"{variant}: W2 fixed x0 {fixed:.3f}, fresh noise {fresh:.3f}, {seconds:.0f} s", flush=True)

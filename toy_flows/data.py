@@ -9,6 +9,7 @@ from torch import Tensor
 
 N_POINTS = 3000
 N_TARGET = 150
+N_FRESH_DRAWS = 10
 
 
 def pentagon_clusters(n: int = N_TARGET, seed: int = 0, radius: float = 3.0, std: float = 0.25) -> np.ndarray:
@@ -30,7 +31,8 @@ def load_target(path: str | Path) -> np.ndarray:
 @dataclass
 class ToyData:
     """x0: (3000, 2) fixed source noise; x1: (3000, 2) the target points repeated (and shuffled);
-    target_points: (N, 2) the distinct target points; fresh_noise: (3000, 2) held-out source draws."""
+    target_points: (N, 2) the distinct target points; fresh_noise: (R, 3000, 2), R held-out draws of source
+    noise (draw i from seed + 10000 + i)."""
 
     x0: Tensor
     x1: Tensor
@@ -38,14 +40,18 @@ class ToyData:
     fresh_noise: Tensor
 
     @classmethod
-    def make(cls, seed: int = 0, target: np.ndarray | None = None, n: int = N_POINTS) -> "ToyData":
+    def make(
+        cls, seed: int = 0, target: np.ndarray | None = None, n: int = N_POINTS, fresh_draws: int = N_FRESH_DRAWS
+    ) -> "ToyData":
         target = pentagon_clusters(seed=seed) if target is None else target
         g = torch.Generator().manual_seed(seed)
         reps = -(-n // len(target))
         x1 = torch.from_numpy(np.tile(target, (reps, 1))[:n])
         x1 = x1[torch.randperm(n, generator=g)]
         x0 = torch.randn(n, 2, generator=g)
-        fresh = torch.randn(n, 2, generator=torch.Generator().manual_seed(seed + 10_000))
+        fresh = torch.stack(
+            [torch.randn(n, 2, generator=torch.Generator().manual_seed(seed + 10_000 + i)) for i in range(fresh_draws)]
+        )
         return cls(x0=x0, x1=x1, target_points=torch.from_numpy(target), fresh_noise=fresh)
 
     def perfect_sample(self, seed: int) -> Tensor:

@@ -33,7 +33,7 @@ if not __package__:  # `python toy_flows/run.py` puts toy_flows/ on sys.path, no
     sys.path.insert(0, str(REPO))
 
 from toy_flows import visualize  # noqa: E402
-from toy_flows.data import N_POINTS, ToyData, load_target  # noqa: E402
+from toy_flows.data import N_FRESH_DRAWS, N_POINTS, ToyData, load_target  # noqa: E402
 from toy_flows.model import MLP  # noqa: E402
 from toy_flows.optimal_transport import coupling_cost, minibatch_pairing, sample_plan, wasserstein  # noqa: E402
 from toy_flows.pipeline import (  # noqa: E402
@@ -82,12 +82,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="minibatch-OT sizes compared with the global plan (flows trained for those <= 256)",
     )
     p.add_argument("--n-points", type=int, default=N_POINTS, help="source and (repeated) target points")
-    p.add_argument("--quick", action="store_true", help="300 steps, 500 points, a short NFE grid: for tests")
+    p.add_argument(
+        "--fresh-draws", type=int, default=N_FRESH_DRAWS, help="draws of fresh noise that W2 and W1 average over"
+    )
+    p.add_argument("--quick", action="store_true", help="300 steps, 500 points, 2 draws, a short NFE grid: for tests")
     p.add_argument("--figures", type=Path, default=REPO / "report/figures/toy_flows")
     p.add_argument("--results", type=Path, default=REPO / "report/results")
     args = p.parse_args(argv)
     if args.quick:
-        args.steps, args.n_points, args.ot_batch_sizes = 300, 500, [16, 256]
+        args.steps, args.n_points, args.ot_batch_sizes, args.fresh_draws = 300, 500, [16, 256], 2
+    if args.fresh_draws < 2:
+        p.error("--fresh-draws must be at least 2 (W2's spread over the draws is reported)")
     return args
 
 
@@ -106,10 +111,22 @@ def recorded_settings(args: argparse.Namespace) -> dict:
     }
 
 
+def distances(samples: list[Tensor], x1: Tensor, name: str = "") -> dict:
+    """W2 and W1 of each sample set (N, 2) to x1: their means (keys w2_<name>, w1_<name>), standard deviations
+    (..._sd) and the values per set (..._draws)."""
+    out = {}
+    for metric, p in (("w2", 2), ("w1", 1)):
+        key = f"{metric}_{name}" if name else metric
+        values = torch.tensor([wasserstein(x, x1, p=p) for x in samples], dtype=torch.float64)
+        out |= {key: float(values.mean()), f"{key}_sd": float(values.std()), f"{key}_draws": values.tolist()}
+    return out
+
+
 def finite_sample_floor(data: ToyData, seed: int) -> dict:
-    """W2 and W1 of a perfect sampler's finite sample (draws from the target points themselves)."""
-    floor = data.perfect_sample(seed)
-    return {"n": len(floor), "w2": wasserstein(floor, data.x1), "w1": wasserstein(floor, data.x1, p=1)}
+    """W2 and W1 of a perfect sampler's finite samples (draws from the target points themselves), one
+    per draw of fresh noise (draw i from seed + i)."""
+    floors = [data.perfect_sample(seed + i) for i in range(len(data.fresh_noise))]
+    return {"n": len(floors[0]), "draws": len(floors)} | distances(floors, data.x1)
 
 
 def minibatch_plan_study(data: ToyData, ot_batch_sizes: list[int], seed: int) -> tuple[list[dict], Tensor]:
@@ -227,20 +244,43 @@ def ours_ot_generator(data: ToyData, cfg: TrainConfig) -> Method:
 
 
 def table_row(name: str, method: Method, data: ToyData, nfe: int) -> dict:
-    """W2 and W1 to x1 of `method`'s samples in `nfe` steps, from the fixed x0 and from fresh noise."""
+    """W2 and W1 to x1 of `method`'s samples in `nfe` steps, from the fixed x0 and from each draw of fresh
+    noise (`*_fresh_noise`: the mean over the draws, `*_sd`: their standard deviation)."""
     fixed = generate(method.kind, method.model, data.x0, nfe)
-    fresh = generate(method.kind, method.model, data.fresh_noise, nfe)
+    fresh = [generate(method.kind, method.model, noise, nfe) for noise in data.fresh_noise]
     return {
         "method": name,
         "label": method.label,
         "nfe": nfe,
         "w2_fixed_x0": wasserstein(fixed, data.x1),
-        "w2_fresh_noise": wasserstein(fresh, data.x1),
         "w1_fixed_x0": wasserstein(fixed, data.x1, p=1),
-        "w1_fresh_noise": wasserstein(fresh, data.x1, p=1),
+        **distances(fresh, data.x1, "fresh_noise"),
         "train_s": method.train_s,
         "pair_generation_nfe": method.pair_nfe,
     }
+
+
+def one_step_against_flow_matching(rows: list[dict]) -> list[dict]:
+    """Each 1-step row's W2 from fresh noise minus stage 1's at 1000 steps (or its grid's last NFE), paired
+    draw by draw: the mean difference, its standard error and the draws on which the 1-step row is lower."""
+    reference = max((r for r in rows if r["method"] == "fm"), key=lambda r: r["nfe"])
+    ref = torch.tensor(reference["w2_fresh_noise_draws"], dtype=torch.float64)
+    out = []
+    for r in rows:
+        if r["nfe"] == 1 and r["method"] != "fm":
+            diff = torch.tensor(r["w2_fresh_noise_draws"], dtype=torch.float64) - ref
+            out.append(
+                {
+                    "method": r["method"],
+                    "label": r["label"],
+                    "reference_nfe": reference["nfe"],
+                    "w2_difference": float(diff.mean()),
+                    "w2_difference_se": float(diff.std() / len(diff) ** 0.5),
+                    "draws_lower": int((diff < 0).sum()),
+                    "draws": len(diff),
+                }
+            )
+    return out
 
 
 def plot_samples(name: str, method: Method, data: ToyData, nfe: int, w2: float, figures: Path) -> None:
@@ -275,7 +315,7 @@ def plot_ours_map_grid(ours: Method, data: ToyData, figures: Path) -> None:
 def nearest_target_distance(ours: Method, data: ToyData) -> dict:
     """How far our samples from fresh noise land from the nearest target point: median, p90, and the
     fraction within 0.01 (a sample on a target point copies it)."""
-    samples = generate(ours.kind, ours.model, data.fresh_noise, 1)
+    samples = generate(ours.kind, ours.model, data.fresh_noise[0], 1)
     nearest = torch.cdist(samples, data.target_points).min(dim=1).values
     return {
         "median": float(nearest.median()),
@@ -287,7 +327,9 @@ def nearest_target_distance(ours: Method, data: ToyData) -> dict:
 def write_results(results: dict, results_dir: Path) -> None:
     """results_dir/toy_flows.json (everything) and toy_flows.md (the tables, also printed)."""
     (results_dir / "toy_flows.json").write_text(json.dumps(results, indent=1))
-    tables = markdown_table(results["table"], results["floor"], results["minibatch_ot_study"])
+    tables = markdown_table(
+        results["table"], results["floor"], results["one_step_against_flow_matching"], results["minibatch_ot_study"]
+    )
     (results_dir / "toy_flows.md").write_text(tables)
     print(tables)
 
@@ -297,7 +339,8 @@ def main(argv: list[str] | None = None) -> dict:
     args.figures.mkdir(parents=True, exist_ok=True)
     args.results.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(min(2, torch.get_num_threads()))
-    data = ToyData.make(args.seed, load_target(args.target) if args.target else None, args.n_points)
+    target = load_target(args.target) if args.target else None
+    data = ToyData.make(args.seed, target, args.n_points, args.fresh_draws)
     cfg = TrainConfig(args.steps, args.batch_size, args.lr, args.seed)
 
     floor = finite_sample_floor(data, args.seed + 1)
@@ -323,6 +366,7 @@ def main(argv: list[str] | None = None) -> dict:
         "settings": recorded_settings(args),
         "ours_nearest_target_distance": nearest,
         "table": rows,
+        "one_step_against_flow_matching": one_step_against_flow_matching(rows),
         "w2_vs_nfe": curves,
         "minibatch_ot_study": study,
     }
@@ -330,20 +374,34 @@ def main(argv: list[str] | None = None) -> dict:
     return results
 
 
-def markdown_table(rows: list[dict], floor: dict, study: list[dict]) -> str:
+def markdown_table(rows: list[dict], floor: dict, paired: list[dict], study: list[dict]) -> str:
+    draws = floor["draws"]
     lines = [
-        "| method | NFE | W2 (fixed x0) | W2 (fresh noise) | W1 (fixed x0) | W1 (fresh noise) "
-        "| train s | pair-gen NFE |",
+        f"| method | NFE | W2 (fixed x0) | W2 (fresh noise, mean ± sd of {draws} draws) | W1 (fixed x0) "
+        "| W1 (fresh noise) | train s | pair-gen NFE |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['label']} | {r['nfe']} | {r['w2_fixed_x0']:.3f} | {r['w2_fresh_noise']:.3f} "
-            f"| {r['w1_fixed_x0']:.3f} | {r['w1_fresh_noise']:.3f} | {r['train_s']:.0f} | {r['pair_generation_nfe']} |"
+            f"| {r['label']} | {r['nfe']} | {r['w2_fixed_x0']:.3f} | {r['w2_fresh_noise']:.3f} ± "
+            f"{r['w2_fresh_noise_sd']:.3f} | {r['w1_fixed_x0']:.3f} | {r['w1_fresh_noise']:.3f} | {r['train_s']:.0f} "
+            f"| {r['pair_generation_nfe']} |"
         )
     lines.append(
-        f"| floor: {floor['n']} draws from the target points | - | {floor['w2']:.3f} | | {floor['w1']:.3f} | | | |"
+        f"| floor: {floor['n']} draws from the target points | - | | {floor['w2']:.3f} ± {floor['w2_sd']:.3f} | "
+        f"| {floor['w1']:.3f} | | |"
     )
+    lines += [
+        "",
+        f"| 1 step, against stage 1 at {paired[0]['reference_nfe'] if paired else '-'} steps, same {draws} draws "
+        "| W2 difference (mean ± standard error) | draws with a lower W2 |",
+        "|---|---:|---:|",
+    ]
+    lines += [
+        f"| {r['label']} | {r['w2_difference']:+.3f} ± {r['w2_difference_se']:.3f} "
+        f"| {r['draws_lower']} of {r['draws']} |"
+        for r in paired
+    ]
     lines += [
         "",
         "| OT batch size | pair cost E‖x0 − x1‖² | pairs equal to the global plan | W2, 1 step | W2, 1000 steps |",
