@@ -5,16 +5,11 @@ import pytest
 import torch
 
 from lerobot_flowpolicies.flows import meanflow_target
-from toy_flows import run
+from toy_flows import ablation_ours, run
 from toy_flows.data import ToyData, load_target, pentagon_clusters
+from toy_flows.metrics import distances, paired_difference
 from toy_flows.model import MLP
-from toy_flows.optimal_transport import (
-    barycentric_partners,
-    coupling_cost,
-    minibatch_pairing,
-    sample_plan,
-    wasserstein,
-)
+from toy_flows.optimal_transport import barycentric_partners, coupling_cost, minibatch_pairing, sample_plan, wasserstein
 from toy_flows.pipeline import generate, with_interval_input
 
 
@@ -51,11 +46,46 @@ def test_wasserstein_of_a_set_with_itself_is_zero_and_of_a_shift_is_the_shift():
     assert wasserstein(x, x + torch.tensor([3.0, 4.0]), p=1) == pytest.approx(5.0, rel=1e-6)
 
 
+def test_distances_are_the_mean_and_spread_of_each_sets_distance():
+    x = torch.randn(300, 2)
+    d = distances([x + torch.tensor([3.0, 4.0]), x + torch.tensor([0.0, 1.0])], x, "fresh")
+    assert d["w2_fresh_draws"] == pytest.approx([5.0, 1.0], rel=1e-6)
+    assert d["w2_fresh"] == pytest.approx(3.0, rel=1e-6) and d["w2_fresh_sd"] == pytest.approx(8**0.5, rel=1e-6)
+    assert d["w1_fresh"] == pytest.approx(3.0, rel=1e-6)
+    assert set(distances([x, x], x)) == {"w2", "w2_sd", "w2_draws", "w1", "w1_sd", "w1_draws"}
+
+
+def test_a_paired_difference_is_taken_draw_by_draw_and_a_tie_is_not_lower():
+    d = paired_difference([0.2, 0.5, 0.4], [0.4, 0.4, 0.4])  # differences -0.2, 0.1, 0.0
+    assert d["w2_difference"] == pytest.approx(-0.1 / 3)
+    assert d["w2_difference_se"] == pytest.approx((0.07 / 3 / 3) ** 0.5)
+    assert (d["draws_lower"], d["draws"]) == (1, 3)
+
+
+def test_the_ablation_table_pairs_each_variant_with_run_pys_default():
+    def row(variant: str, draws: list[float]) -> dict:
+        mean = sum(draws) / 2
+        return {
+            "variant": variant,
+            "w2_fixed_x0": 0.3,
+            "w2_fresh": mean,
+            "w2_fresh_sd": 0.1,
+            "w2_fresh_draws": draws,
+            "train_s": 90,
+        }
+
+    lines = ablation_ours.table([row("full:0", [0.6, 0.3]), row("full:1", [0.4, 0.4])]).splitlines()
+    assert lines[2] == "| `full:0` | 0.300 | 0.450 ± 0.100 | +0.050 ± 0.150 | 1 of 2 | 90 |"
+    assert lines[3] == "| `full:1` | 0.300 | 0.400 ± 0.100 | | | 90 |"
+
+
 def test_data_is_fixed_by_the_seed_and_repeats_the_target():
     a, b = ToyData.make(seed=3), ToyData.make(seed=3)
     assert torch.equal(a.x0, b.x0) and torch.equal(a.x1, b.x1) and torch.equal(a.fresh_noise, b.fresh_noise)
     assert a.fresh_noise.shape == (10, 3000, 2) and not torch.equal(a.fresh_noise[0], a.fresh_noise[1])
     assert not torch.equal(a.x0, a.fresh_noise[0])
+    # draw i from seed + 10000 + i: draw 0 is the single draw that earlier results used
+    assert torch.equal(a.fresh_noise[2], torch.randn(3000, 2, generator=torch.Generator().manual_seed(3 + 10_002)))
     assert a.x0.shape == a.x1.shape == (3000, 2) and len(a.target_points) == 150
     assert len(torch.unique(a.x1, dim=0)) == 150
 

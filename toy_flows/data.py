@@ -30,9 +30,9 @@ def load_target(path: str | Path) -> np.ndarray:
 
 @dataclass
 class ToyData:
-    """x0: (3000, 2) fixed source noise; x1: (3000, 2) the target points repeated (and shuffled);
-    target_points: (N, 2) the distinct target points; fresh_noise: (R, 3000, 2), R held-out draws of source
-    noise (draw i from seed + 10000 + i)."""
+    """x0: (n, 2) fixed source noise; x1: (n, 2) the target points repeated (and shuffled); target_points:
+    (N, 2) the distinct target points; fresh_noise: (R, n, 2), R held-out draws of source noise (draw i from
+    seed + 10000 + i). n is 3000 by default."""
 
     x0: Tensor
     x1: Tensor

@@ -13,7 +13,7 @@ Methods (all the same MLP, the same steps, batch size and learning rate):
   consistency   consistency distillation of fm (CTM's local form, Consistency Policy), 1 step and more
   ofp           One-Step Flow Policy's self-consistency, no teacher (its self-guidance needs a condition)
   ours          a one-step generator trained on fresh noise against re-solved OT pairs (pipeline.py)
-Writes figures to report/figures/toy_flows/ and the table to report/results/toy_flows.{md,json}.
+Writes figures to report/figures/toy_flows/ and the tables to report/results/toy_flows.{md,json}.
 """
 
 import argparse
@@ -34,6 +34,7 @@ if not __package__:  # `python toy_flows/run.py` puts toy_flows/ on sys.path, no
 
 from toy_flows import visualize  # noqa: E402
 from toy_flows.data import N_FRESH_DRAWS, N_POINTS, ToyData, load_target  # noqa: E402
+from toy_flows.metrics import distances, paired_cells, paired_difference  # noqa: E402
 from toy_flows.model import MLP  # noqa: E402
 from toy_flows.optimal_transport import coupling_cost, minibatch_pairing, sample_plan, wasserstein  # noqa: E402
 from toy_flows.pipeline import (  # noqa: E402
@@ -109,17 +110,6 @@ def recorded_settings(args: argparse.Namespace) -> dict:
         "results": repo_relative(args.results),
         "target": "None" if args.target is None else repo_relative(args.target),
     }
-
-
-def distances(samples: list[Tensor], x1: Tensor, name: str = "") -> dict:
-    """W2 and W1 of each sample set (N, 2) to x1: their means (keys w2_<name>, w1_<name>), standard deviations
-    (..._sd) and the values per set (..._draws)."""
-    out = {}
-    for metric, p in (("w2", 2), ("w1", 1)):
-        key = f"{metric}_{name}" if name else metric
-        values = torch.tensor([wasserstein(x, x1, p=p) for x in samples], dtype=torch.float64)
-        out |= {key: float(values.mean()), f"{key}_sd": float(values.std()), f"{key}_draws": values.tolist()}
-    return out
 
 
 def finite_sample_floor(data: ToyData, seed: int) -> dict:
@@ -264,23 +254,16 @@ def one_step_against_flow_matching(rows: list[dict]) -> list[dict]:
     """Each 1-step row's W2 from fresh noise minus stage 1's at 1000 steps (or its grid's last NFE), paired
     draw by draw: the mean difference, its standard error and the draws on which the 1-step row is lower."""
     reference = max((r for r in rows if r["method"] == "fm"), key=lambda r: r["nfe"])
-    ref = torch.tensor(reference["w2_fresh_noise_draws"], dtype=torch.float64)
-    out = []
-    for r in rows:
-        if r["nfe"] == 1 and r["method"] != "fm":
-            diff = torch.tensor(r["w2_fresh_noise_draws"], dtype=torch.float64) - ref
-            out.append(
-                {
-                    "method": r["method"],
-                    "label": r["label"],
-                    "reference_nfe": reference["nfe"],
-                    "w2_difference": float(diff.mean()),
-                    "w2_difference_se": float(diff.std() / len(diff) ** 0.5),
-                    "draws_lower": int((diff < 0).sum()),
-                    "draws": len(diff),
-                }
-            )
-    return out
+    return [
+        {
+            "method": r["method"],
+            "label": r["label"],
+            "reference_nfe": reference["nfe"],
+            **paired_difference(r["w2_fresh_noise_draws"], reference["w2_fresh_noise_draws"]),
+        }
+        for r in rows
+        if r["nfe"] == 1 and r["method"] != "fm"
+    ]
 
 
 def plot_samples(name: str, method: Method, data: ToyData, nfe: int, w2: float, figures: Path) -> None:
@@ -313,7 +296,7 @@ def plot_ours_map_grid(ours: Method, data: ToyData, figures: Path) -> None:
 
 
 def nearest_target_distance(ours: Method, data: ToyData) -> dict:
-    """How far our samples from fresh noise land from the nearest target point: median, p90, and the
+    """How far our samples from the first draw of fresh noise land from the nearest target point: median, p90, and the
     fraction within 0.01 (a sample on a target point copies it)."""
     samples = generate(ours.kind, ours.model, data.fresh_noise[0], 1)
     nearest = torch.cdist(samples, data.target_points).min(dim=1).values
@@ -397,11 +380,7 @@ def markdown_table(rows: list[dict], floor: dict, paired: list[dict], study: lis
         "| W2 difference (mean ± standard error) | draws with a lower W2 |",
         "|---|---:|---:|",
     ]
-    lines += [
-        f"| {r['label']} | {r['w2_difference']:+.3f} ± {r['w2_difference_se']:.3f} "
-        f"| {r['draws_lower']} of {r['draws']} |"
-        for r in paired
-    ]
+    lines += [f"| {r['label']} | {paired_cells(r)} |" for r in paired]
     lines += [
         "",
         "| OT batch size | pair cost E‖x0 − x1‖² | pairs equal to the global plan | W2, 1 step | W2, 1000 steps |",
