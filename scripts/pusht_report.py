@@ -14,7 +14,8 @@ report/results/benchmark_cpu.json. The paired table compares each setting's fina
 episode by episode on the env seeds both ran: the episodes only one of the two succeeds on, and the two-sided
 exact sign test on them. The 500-episode table does the same for the settings re-evaluated on 500 episodes.
 A run warm-started from its reflow teacher counts the teacher's training up to that checkpoint in its train
-wall time. The seed table gives each repeated setting (`settings.SEEDED`) for each training seed.
+wall time. The seed tables give each repeated setting (`settings.SEEDED`) for each training seed, on the 100-episode
+protocol and on the held-out env seeds of the 500 episodes.
 """
 
 import json
@@ -25,17 +26,18 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from lerobot_flowpolicies.study.settings import LARGE_EVAL_PREFIX, SETTINGS, nfe
+from lerobot_flowpolicies.study.settings import LARGE_EVAL_EPISODES, LARGE_EVAL_PREFIX, REFERENCE, SETTINGS, nfe
 from lerobot_flowpolicies.study.tables import (
     DETAILS_ONLY_500,
     DETAILS_ONLY_HELD_OUT,
     FAR_OFF,
     LEARNING_CURVES,
     NEAR_MISS,
-    REFERENCE,
+    SCREEN_EPISODES,
     SUMMARY_GIFS,
     failures_table,
     gif_row,
+    held_out,
     held_out_table,
     inherited,
     large_eval_table,
@@ -116,6 +118,9 @@ def main() -> None:
         "pusht_held_out": held_out_table(large),
         "pusht_held_out_summary": held_out_table(large, hidden=DETAILS_ONLY_HELD_OUT),
         "pusht_seeds": seed_table(finals),
+        "pusht_seeds_held_out": seed_table(
+            {s: held_out(r) for s, r in large.items()}, n_episodes=LARGE_EVAL_EPISODES - SCREEN_EPISODES
+        ),
         "pusht_gifs": gallery + [gif_row(s, r) for s, r in finals.items() if r.get("gifs")],
         "pusht_gifs_summary": gallery + [gif_row(s, finals[s]) for s in SUMMARY_GIFS if s in finals],
     }

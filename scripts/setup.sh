@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Set up lerobot-flowpolicies on a new machine, then run the main job (scripts/main_job.sh).
 #   bash scripts/setup.sh            # venv (.venv) + install + convert the shared Push-T zarr + main job
-#   bash scripts/setup.sh --no-run   # everything but the main job (what CI does)
+#   bash scripts/setup.sh --no-run   # venv and install only, no conversion or main job (what CI does)
 # Environment: PYTHON=/path/to/python3.12 to choose the interpreter; PUSHT_ZARR to point at the zarr.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -183,6 +183,9 @@ def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_s
     assert SETTINGS["diffusion_seed1001_ddpm100"] == ("diffusion_seed1001", SETTINGS["diffusion_ddpm100"][1])
     assert "--seed=1001" in pusht_study.trainer_command("diffusion_seed1001", 20_000, 20_000)
     assert "--policy.type=diffusion" in pusht_study.trainer_command("diffusion_seed1001", 20_000, 20_000)
+    # on 500 episodes: DDPM-100 and the one-call finalists of each seed, so that each pairs with its own seed's
+    assert {"diffusion_seed1001_ddpm100", "flow_unet_seed1002_k1_chained0.75"} <= set(LARGE_EVAL)
+    assert "flow_unet_seed1001_k10" not in LARGE_EVAL
     pusht_study.reflow_pairs("flow_unet_seed1002", 15_000).touch()
     flags = pusht_study.trainer_command("flow_unet_reflow_warm_seed1002", 5_000, 20_000)
     teacher = pusht_study.work / "flow_unet_seed1002/checkpoints/015000/pretrained_model"
@@ -366,7 +369,13 @@ def test_the_seed_table_gives_each_seeds_final_100_episode_result_and_their_spre
     rows = seed_table(finals)
     assert rows[2] == "| diffusion_ddpm100 | 40, 0.900 | 50, 0.900 |  | 2 | 45.0 ± 7.1 |  |  |"
     # paired with DDPM-100 of its seed: 20/0 and 50/40 episodes only one of the two succeeds on; 70 against 40
-    assert rows[3] == "| flow_unet_k10 | 60, 0.900 | 60, 0.900 |  | 2 | 60.0 ± 0.0 | 20/0, 50/40 | 0.005 |"
+    # (seed 1002: "–", neither has its final result)
+    assert rows[3] == "| flow_unet_k10 | 60, 0.900 | 60, 0.900 |  | 2 | 60.0 ± 0.0 | 20/0, 50/40, – | 0.005 |"
+    # the same table on another number of episodes takes those results alone, 400 (the held out) to 0.1 point
+    assert seed_table(finals, n_episodes=50)[2] == "| diffusion_ddpm100 |  |  | 60, 0.900 | 1 |  |  |  |"
+    held_out = {"diffusion_seed1001_ddpm100": result(215, n=400), "flow_unet_seed1001_k10": result(216, n=400)}
+    assert seed_table(held_out, n_episodes=400)[2] == "| diffusion_ddpm100 |  | 53.8, 0.900 |  | 1 |  |  |  |"
+    assert seed_table(held_out, n_episodes=400)[3] == "| flow_unet_k10 |  | 54.0, 0.900 |  | 1 |  | –, 1/0, – | 1.000 |"
 
 
 def test_the_exporter_refuses_a_checkpoint_whose_losses_differ_and_names_both_machines(tmp_path):

@@ -325,6 +325,8 @@ def nfe(setting: str) -> int:
     return SETTINGS[setting][1].get("num_inference_steps", 1)
 
 
+REFERENCE = "diffusion_ddpm100"  # what the paired tables compare every setting with
+
 # every run trains with TRAINING_SEED; the runs and settings of SEEDED repeat with each of EXTRA_SEEDS
 # (`seeded`): DDPM-100 and the one-call finalists, flow_unet's own network chained with candidates after a stall
 # and the warm-started student (with a teacher of the same seed)
@@ -377,12 +379,13 @@ FINAL_ONLY = tuple(
     setting for setting, (_, overrides) in SETTINGS.items() if any(key in overrides for key in EPISODE_SAMPLING_OPTIONS)
 )
 
-# the one-call finalists' other seeds on 500 episodes too: each one-call setting of SEEDED
+# the one-call finalists' other seeds on 500 episodes too, each paired with DDPM-100 of its own seed: each
+# one-call setting of SEEDED, and DDPM-100
 SEEDED_LARGE_EVAL = tuple(
     seeded_setting(setting, seed)
     for names in SEEDED.values()
     for setting in names
-    if nfe(setting) == 1
+    if nfe(setting) == 1 or setting == REFERENCE
     for seed in EXTRA_SEEDS
 )
 LARGE_EVAL += SEEDED_LARGE_EVAL

@@ -14,6 +14,7 @@ from scipy.stats import beta, binomtest
 
 from lerobot_flowpolicies.study.settings import (
     EXTRA_SEEDS,
+    REFERENCE,
     SEEDED,
     SEEDED_LARGE_EVAL,
     TRAINING_SEED,
@@ -22,7 +23,6 @@ from lerobot_flowpolicies.study.settings import (
     seeded_setting,
 )
 
-REFERENCE = "diffusion_ddpm100"  # what the paired table compares every setting with
 # the learning-curve figure's settings: each training run at its default sampler
 LEARNING_CURVES = (
     "diffusion_ddpm100",
@@ -244,11 +244,14 @@ CHOSEN_ON_SCREEN = {
 
 def held_out(result: dict) -> dict:
     """A 500-episode `result`'s episodes on its env seeds after the screen's (`SCREEN_EPISODES`): their
-    n_episodes, env_seeds, successes and max_rewards."""
+    n_episodes, env_seeds, successes, max_rewards and avg_max_reward."""
+    max_rewards = result["max_rewards"][SCREEN_EPISODES:]
     return {
         "n_episodes": result["n_episodes"] - SCREEN_EPISODES,
         "env_seeds": [result["env_seeds"][0] + SCREEN_EPISODES, result["env_seeds"][1]],
-        **{key: result[key][SCREEN_EPISODES:] for key in ("successes", "max_rewards")},
+        "successes": result["successes"][SCREEN_EPISODES:],
+        "max_rewards": max_rewards,
+        "avg_max_reward": statistics.fmean(max_rewards),
     }
 
 
@@ -275,17 +278,18 @@ def held_out_table(results: dict[str, dict], hidden: tuple[str, ...] = ()) -> li
         )
         rows.append(
             f"| {setting} | {base or ''} | {seeds} | {rate:.1f} ({lo:.1f}-{hi:.1f}) "
-            f"| {statistics.fmean(r['max_rewards']):.3f} | {outcome_cells(r)} | {against} |"
+            f"| {r['avg_max_reward']:.3f} | {outcome_cells(r)} | {against} |"
         )
     return rows
 
 
-def seed_table(finals: dict[str, dict]) -> list[str]:
-    """Each repeated setting's final 100-episode success and average max reward for each training seed (a seed
-    whose run has not reached its final evaluation is left empty), the mean and standard deviation of the
-    success rate over the seeds that ran, and its pairing with DDPM-100 of the same seed: the episodes only
-    one of the two succeeds on, per seed, and the sign test on their sums over the seeds."""
+def seed_table(finals: dict[str, dict], n_episodes: int = 100) -> list[str]:
+    """Each repeated setting's final `n_episodes`-episode success and average max reward for each training seed
+    (a seed without that result is left empty), the mean and standard deviation of the success rate over the
+    seeds that have it, and its pairing with DDPM-100 of the same seed: the episodes only one of the two
+    succeeds on, per seed ("–" where either lacks the result), and the sign test on their sums over the seeds."""
     seeds = (TRAINING_SEED, *EXTRA_SEEDS)
+    digits = 0 if n_episodes <= 100 else 1  # 400 episodes move a rate by 0.25 points
     rows = [
         "| setting | "
         + " | ".join(f"seed {seed}: success %, avg max reward" for seed in seeds)
@@ -296,28 +300,28 @@ def seed_table(finals: dict[str, dict]) -> list[str]:
 
     def final(setting: str, seed: int) -> dict | None:
         r = finals.get(setting if seed == TRAINING_SEED else seeded_setting(setting, seed))
-        return r if r is not None and r["n_episodes"] == 100 else None
+        return r if r is not None and r["n_episodes"] == n_episodes else None
 
     for setting in [s for names in SEEDED.values() for s in names]:
         results = [final(setting, seed) for seed in seeds]
         rates = [None if r is None else 100 * sum(r["successes"]) / r["n_episodes"] for r in results]
         cells = [
-            "" if r is None else f"{rate:.0f}, {r['avg_max_reward']:.3f}"
+            "" if r is None else f"{rate:.{digits}f}, {r['avg_max_reward']:.3f}"
             for rate, r in zip(rates, results, strict=True)
         ]
         ran = [rate for rate in rates if rate is not None]
         spread = f"{statistics.mean(ran):.1f} ± {statistics.stdev(ran):.1f}" if len(ran) > 1 else ""
         references = [final(REFERENCE, seed) for seed in seeds]
-        counts = [
-            only_counts(r, ref)
+        counts = [  # per seed, None where it or its DDPM-100 lacks the result
+            only_counts(r, ref) if r is not None and ref is not None else None
             for r, ref in zip(results, references, strict=True)
-            if setting != REFERENCE and r is not None and ref is not None
         ]
-        pooled = sign_test_p(sum(a for a, _ in counts), sum(b for _, b in counts)) if counts else ""
-        rows.append(
-            f"| {setting} | {' | '.join(cells)} | {len(ran)} | {spread} "
-            f"| {', '.join(f'{a}/{b}' for a, b in counts)} | {pooled} |"
-        )
+        paired = [c for c in counts if c is not None]
+        pairs, pooled = "", ""
+        if setting != REFERENCE and paired:
+            pairs = ", ".join("–" if c is None else f"{c[0]}/{c[1]}" for c in counts)
+            pooled = sign_test_p(sum(a for a, _ in paired), sum(b for _, b in paired))
+        rows.append(f"| {setting} | {' | '.join(cells)} | {len(ran)} | {spread} | {pairs} | {pooled} |")
     return rows
 
 
