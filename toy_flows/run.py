@@ -296,8 +296,8 @@ def plot_ours_map_grid(ours: Method, data: ToyData, figures: Path) -> None:
 
 
 def nearest_target_distance(ours: Method, data: ToyData) -> dict:
-    """How far our samples from the first draw of fresh noise land from the nearest target point: median, p90, and the
-    fraction within 0.01 (a sample on a target point copies it)."""
+    """How far our samples from the first draw of fresh noise land from the nearest target point: median, p90,
+    and the fraction within 0.01 (a sample on a target point copies it)."""
     samples = generate(ours.kind, ours.model, data.fresh_noise[0], 1)
     nearest = torch.cdist(samples, data.target_points).min(dim=1).values
     return {

@@ -38,10 +38,12 @@ LEARNING_CURVES = (
 )
 # the report's 500-episode table: the settings of LARGE_EVAL but these, which details.md's alone holds
 DETAILS_ONLY_500 = (
+    "diffusion_ddim10",
     "diffusion_ddim1",
     "diffusion_ddim2",
     "diffusion_ddim4",
     "flow_unet_k2",
+    "flow_unet_k4",
     "flow_unet_k1_chained0.75",
     "flow_unet_k10_temperature0.5",
     "flow_unet_k1_temperature0.5",
