@@ -340,7 +340,7 @@ def main(argv: list[str] | None = None) -> dict:
     curves, rows = evaluate_methods(methods, data, QUICK_NFE_GRID if args.quick else NFE_GRID, args.figures)
     plot_ours_map_grid(methods["ours"], data, args.figures)
     nearest = nearest_target_distance(methods["ours"], data)
-    visualize.plot_w2_vs_nfe(curves, floor["w2"], args.figures / "w2_vs_nfe.png")
+    visualize.plot_w2_vs_nfe(curves, floor, args.figures / "w2_vs_nfe.png")
     visualize.plot_minibatch_study(study, args.figures / "minibatch_ot_study.png")
 
     results = {

@@ -41,12 +41,16 @@ def plot(
     plt.close(fig)
 
 
-def plot_w2_vs_nfe(curves: dict[str, list[tuple[int, float]]], floor: float, path: Path) -> None:
+def plot_w2_vs_nfe(curves: dict[str, list[tuple[int, float]]], floor: dict, path: Path) -> None:
+    """Each method's fixed-x0 W2 against NFE, over the perfect sampler's `floor` (run.finite_sample_floor:
+    its mean W2, shaded ± the sd over its draws, the spread of any one draw's W2)."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for name, points in curves.items():
         nfe, w2 = zip(*points, strict=True)
         ax.plot(nfe, w2, marker="o", ms=4, label=name, ls="-" if len(nfe) > 1 else "none")
-    ax.axhline(floor, color="k", ls="--", lw=1, label="floor: perfect sampler, finite sample")
+    label = f"floor: perfect sampler, finite sample (mean ± sd of {floor['draws']} draws)"
+    ax.axhline(floor["w2"], color="k", ls="--", lw=1, label=label)
+    ax.axhspan(floor["w2"] - floor["w2_sd"], floor["w2"] + floor["w2_sd"], color="k", alpha=0.1, lw=0)
     ax.set(
         xscale="log",
         yscale="log",
