@@ -28,7 +28,7 @@ from lerobot_flowpolicies.datasets.pusht_zarr import load_pusht_zarr
 from lerobot_flowpolicies.study.evaluation import load_policy
 from lerobot_flowpolicies.study.runner import Study
 from lerobot_flowpolicies.study.settings import LARGE_EVAL_PREFIX, SETTINGS, SHIPPED_DEFAULTS
-from lerobot_flowpolicies.study.tables import FAR_OFF
+from lerobot_flowpolicies.study.tables import FAR_OFF, far_off
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "report/results/pusht_failures.json"
@@ -73,8 +73,7 @@ def far_off_seeds(setting: str) -> tuple[int, list[int]]:
     """(final step, env seeds with max reward < FAR_OFF) of `setting`'s 500-episode result."""
     (path,) = (REPO / "report/results/pusht" / setting).glob(f"{LARGE_EVAL_PREFIX}step_*.json")
     result = json.loads(path.read_text())
-    first = result["env_seeds"][0]
-    return result["step"], [first + i for i, m in enumerate(result["max_rewards"]) if m < FAR_OFF]
+    return result["step"], [result["env_seeds"][0] + i for i in sorted(far_off(result))]
 
 
 def demonstrations_at_wall(zarr: str, wall_px: float) -> float:

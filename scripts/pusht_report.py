@@ -5,7 +5,8 @@
 Writes report/results/pusht_table.md, pusht_paired.md, pusht_500.md (and pusht_500_summary.md, the report's
 rows of it), pusht_held_out.md (the settings chosen on the 100-episode screen, on the 400 env seeds of the 500
 it did not use; pusht_held_out_summary.md, the report's rows of it), pusht_seeds.md, pusht_gifs.md (the
-rollout GIFs, each with its episode's outcome and max reward) and pusht_gifs_summary.md (four of them), and
+rollout GIFs, each with its episode's outcome and max reward), pusht_gifs_summary.md (four of them) and
+pusht_far_off_overlap.md (the env seeds far off with both of two settings, `tables.FAR_OFF_OVERLAP`), and
 the same tables into report/report.md and report/details.md wherever their markers of the same names stand,
 report/figures/pusht_learning_curves.png and pusht_nfe.png from whatever results exist. Success rate with the
 68% interval of its Beta(k + 1, n - k + 1) posterior; average max reward is the Diffusion Policy paper's Push-T score
@@ -36,6 +37,7 @@ from lerobot_flowpolicies.study.tables import (
     SCREEN_EPISODES,
     SUMMARY_GIFS,
     failures_table,
+    far_off_overlap_table,
     gif_row,
     held_out,
     held_out_table,
@@ -121,6 +123,7 @@ def main() -> None:
         "pusht_seeds_held_out": seed_table(
             {s: held_out(r) for s, r in large.items()}, n_episodes=LARGE_EVAL_EPISODES - SCREEN_EPISODES
         ),
+        "pusht_far_off_overlap": far_off_overlap_table(large),
         "pusht_gifs": gallery + [gif_row(s, r) for s, r in finals.items() if r.get("gifs")],
         "pusht_gifs_summary": gallery + [gif_row(s, finals[s]) for s in SUMMARY_GIFS if s in finals],
     }

@@ -21,6 +21,7 @@ from lerobot_flowpolicies.study.runner import Study, evaluation_points, settings
 from lerobot_flowpolicies.study.settings import EPISODE_SAMPLING_OPTIONS, FINAL_ONLY, LARGE_EVAL, SETTINGS, run_steps
 from lerobot_flowpolicies.study.tables import (
     SCREEN_EPISODES,
+    far_off_overlap_table,
     gif_row,
     held_out_table,
     inherited,
@@ -353,6 +354,36 @@ def test_a_setting_chosen_on_the_screen_is_compared_on_the_env_seeds_the_screen_
         "| flow_unet_k1_chained0.75 | flow_unet_k1 | 100100-100103 | 25.0 (14.7-52.3) | 0.780 | 1 | 1 "
         "| 1 | 1 | 1.000 | 0 | 2 | 0.500 |"
     )
+    # another training seed's setting is paired with DDPM-100 of that seed, and left unpaired without it
+    finalist = "flow_unet_seed1001_k1_chained0.75_stall0.08_stallcandidates16"
+    seeded = {
+        "diffusion_ddpm100": results["diffusion_ddpm100"],
+        "flow_unet_seed1001_k1_chained0.75": results["flow_unet_k1"],
+        finalist: results["flow_unet_k1_chained0.75"],
+    }
+    row = "| 1 | 1 | 1.000 | {} |"
+    assert held_out_table(seeded)[3].endswith(row.format("| |"))
+    seeded["diffusion_seed1001_ddpm100"] = result(False, [False, True, False, False], [0.0, 1.0, 0.0, 0.0])
+    assert held_out_table(seeded)[3].endswith(row.format("0 | 0 | 1.000"))
+
+
+def test_the_far_off_overlap_table_counts_env_seeds_far_off_with_both_against_independent_failures():
+    def result(max_rewards: list[float]) -> dict:
+        return {"n_episodes": len(max_rewards), "max_rewards": max_rewards}
+
+    results = {
+        "a": result([0.1, 0.2, 0.9, 1.0]),  # far off on env seeds 0 and 1
+        "b": result([0.3, 1.0, 0.4, 1.0]),  # 0 and 2: one shared with a, where 2 * 2 / 4 = 1 were expected
+        "c": result([1.0, 0.0]),  # 1, of the first 2 env seeds alone: a has 2 there, 2 * 1 / 2 = 1 expected
+        "d": result([0.0]),  # not in `settings`
+    }
+    rows = far_off_overlap_table(results, settings=("a", "b", "missing", "c"))
+    assert rows[0] == "| | setting | far off | 1 | 2 | 3 |"
+    assert rows[2:] == [
+        "| 1 | a | 2 |  | 1 (1.0) | 1 (1.0) |",
+        "| 2 | b | 2 | 1 (1.0) |  | 0 (0.5) |",
+        "| 3 | c | 1 | 1 (1.0) | 0 (0.5) |  |",
+    ]
 
 
 def test_the_seed_table_gives_each_seeds_final_100_episode_result_and_their_spread():

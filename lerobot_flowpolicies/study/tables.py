@@ -17,10 +17,12 @@ from lerobot_flowpolicies.study.settings import (
     REFERENCE,
     SEEDED,
     SEEDED_LARGE_EVAL,
+    SETTINGS,
     TRAINING_SEED,
     builds_on,
     nfe,
     seeded_setting,
+    training_seed,
 )
 
 # the learning-curve figure's settings: each training run at its default sampler
@@ -42,6 +44,7 @@ DETAILS_ONLY_500 = (
     "diffusion_ddim1",
     "diffusion_ddim2",
     "diffusion_ddim4",
+    "flow_unet_k1",
     "flow_unet_k2",
     "flow_unet_k4",
     "flow_unet_k1_chained0.75",
@@ -192,19 +195,27 @@ def inherited(results_dir: Path, training_run: str) -> dict:
     return {"steps": sum(steps for steps, _ in used.values()), "wall_s": sum(wall for _, wall in used.values())}
 
 
+def own_reference(setting: str) -> str:
+    """DDPM-100 of `setting`'s training seed: "flow_unet_seed1001_k10" -> "diffusion_seed1001_ddpm100"."""
+    seed = training_seed(SETTINGS[setting][0])
+    return REFERENCE if seed == TRAINING_SEED else seeded_setting(REFERENCE, seed)
+
+
 def large_eval_table(results: dict[str, dict], results_dir: Path) -> list[str]:
     """The 500-episode table: each setting's success, average max reward, failures just short and far off
-    (`outcome_cells`) and paired comparison with DDPM-100; train steps count the training a run builds on
-    (`inherited`, recorded in `results_dir`)."""
+    (`outcome_cells`) and paired comparison with DDPM-100 of its training seed (`own_reference`; left empty
+    where that has no result); train steps count the training a run builds on (`inherited`, recorded in
+    `results_dir`)."""
     rows = [
         f"| setting | NFE / chunk | train steps | success % (68% interval) | avg max reward "
         f"| failed, max reward >= {NEAR_MISS} | failed, < {FAR_OFF} | shared env seeds "
-        f"| both succeed | only this one | only {REFERENCE} | sign test p |",
+        f"| both succeed | only this one | only {REFERENCE} of its seed | sign test p |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for setting, r in results.items():
         rate, lo, hi = success_interval(r["successes"])
-        paired = paired_cells(r, results[REFERENCE]) if REFERENCE in results and setting != REFERENCE else "| | | |"
+        reference = own_reference(setting)
+        paired = paired_cells(r, results[reference]) if reference in results and setting != reference else "| | | |"
         rows.append(
             f"| {setting} | {nfe(setting)} | {r['step'] + inherited(results_dir, r['training_run'])['steps']} "
             f"| {rate:.1f} ({lo:.1f}-{hi:.1f}) "
@@ -260,24 +271,24 @@ def held_out(result: dict) -> dict:
 def held_out_table(results: dict[str, dict], hidden: tuple[str, ...] = ()) -> list[str]:
     """Each `CHOSEN_ON_SCREEN` setting with 500-episode results but those `hidden`, on the env seeds the screen
     did not use: its success, average max reward and failures (`outcome_cells`), paired with the setting it
-    changes (shown or not) and with DDPM-100 (`sign_test_cells`)."""
+    changes (shown or not) and with DDPM-100 of its training seed (`own_reference`, `sign_test_cells`; left
+    empty where that has no result)."""
     rows = [
         f"| setting | changes | env seeds | success % (68% interval) | avg max reward | failed, max reward >= "
         f"{NEAR_MISS} | failed, < {FAR_OFF} | only this one | only the one it changes | sign test p "
-        f"| only this one | only {REFERENCE} | sign test p |",
+        f"| only this one | only {REFERENCE} of its seed | sign test p |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     chosen = {s: base for s, base in CHOSEN_ON_SCREEN.items() if s in results and base in results and s not in hidden}
     if REFERENCE not in results:
         return rows
-    reference = held_out(results[REFERENCE])
     for setting, base in {REFERENCE: None, **chosen}.items():
         r = held_out(results[setting])
         rate, lo, hi = success_interval(r["successes"])
         seeds = f"{r['env_seeds'][0]}-{r['env_seeds'][1]}"
-        against = (
-            f"{sign_test_cells(r, held_out(results[base]))} | {sign_test_cells(r, reference)}" if base else "| | | | |"
-        )
+        reference = own_reference(setting)
+        against_reference = sign_test_cells(r, held_out(results[reference])) if reference in results else "| |"
+        against = f"{sign_test_cells(r, held_out(results[base]))} | {against_reference}" if base else "| | | | |"
         rows.append(
             f"| {setting} | {base or ''} | {seeds} | {rate:.1f} ({lo:.1f}-{hi:.1f}) "
             f"| {r['avg_max_reward']:.3f} | {outcome_cells(r)} | {against} |"
@@ -355,6 +366,43 @@ def write_block(report: Path, name: str, table: str) -> None:
     start, end = f"<!-- {name} -->", f"<!-- /{name} -->"
     head, rest = report.read_text().split(start, 1)
     report.write_text(head + start + "\n" + table + end + rest.split(end, 1)[1])
+
+
+# the far-off overlap table: DDPM-100 and the one-call finalist of each training seed, flow K = 10, the shipped student
+FINALIST = "flow_unet_k1_chained0.75_stall0.08_stallcandidates16"
+FAR_OFF_OVERLAP = (
+    REFERENCE,
+    *(seeded_setting(REFERENCE, seed) for seed in EXTRA_SEEDS),
+    "flow_unet_k10",
+    FINALIST,
+    *(seeded_setting(FINALIST, seed) for seed in EXTRA_SEEDS),
+    f"{CHAINED}_stall0.08_stallcandidates16",
+)
+
+
+def far_off(result: dict, n: int | None = None) -> set[int]:
+    """The indices, among `result`'s first `n` episodes (all by default), of those that ended far off (max
+    reward < FAR_OFF)."""
+    return {i for i, m in enumerate(result["max_rewards"][:n]) if m < FAR_OFF}
+
+
+def far_off_overlap_table(results: dict[str, dict], settings: tuple[str, ...] = FAR_OFF_OVERLAP) -> list[str]:
+    """Of `settings` with results, a row each: its far-off episodes, and for each other setting (the column
+    numbered as its row) the env seeds far off with both, beside the count expected if the two failed
+    independently (the product of their far-off counts over the env seeds both ran, divided by their number)."""
+    shown = [s for s in settings if s in results]
+    rows = [
+        "| | setting | far off | " + " | ".join(str(i + 1) for i in range(len(shown))) + " |",
+        "|---:|---|---:|" + "---:|" * len(shown),
+    ]
+    for i, a in enumerate(shown):
+        cells = []
+        for b in shown:
+            n = min(results[a]["n_episodes"], results[b]["n_episodes"])
+            fa, fb = far_off(results[a], n), far_off(results[b], n)
+            cells.append("" if a == b else f"{len(fa & fb)} ({len(fa) * len(fb) / n:.1f})")
+        rows.append(f"| {i + 1} | {a} | {len(far_off(results[a]))} | {' | '.join(cells)} |")
+    return rows
 
 
 def failures_table(failures: dict) -> list[str]:
