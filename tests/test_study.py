@@ -329,6 +329,11 @@ def test_the_500_episode_table_pairs_each_setting_with_ddpm100_by_env_seed(tmp_p
     assert (
         rows[3] == "| flow_unet_reflow_warm_k1 | 1 | 5000 | 75.0 (47.7-85.3) | 0.800 | 1 | 0 | 4 | 1 | 2 | 1 | 1.000 |"
     )
+    # another training seed's setting is paired with DDPM-100 of that seed, and left unpaired without it
+    seeded = {"diffusion_ddpm100": reference, "flow_unet_seed1001_k10": one_step | {"training_run": "flow_unet"}}
+    assert large_eval_table(seeded, tmp_path)[3].endswith("| 1 | 0 | | | | | |")
+    seeded["diffusion_seed1001_ddpm100"] = reference | {"successes": [False, False, True, True]}
+    assert large_eval_table(seeded, tmp_path)[3].endswith("| 4 | 2 | 1 | 0 | 1.000 |")
     plot_nfe({"diffusion_ddpm100": reference, "flow_unet_reflow_warm_k1": one_step}, tmp_path / "nfe.png")
     assert (tmp_path / "nfe.png").stat().st_size > 0
 
