@@ -332,6 +332,7 @@ REFERENCE = "diffusion_ddpm100"  # what the paired tables compare every setting 
 # and the warm-started student (with a teacher of the same seed)
 TRAINING_SEED = 1000
 EXTRA_SEEDS = (1001, 1002)
+TRAINING_SEEDS = (TRAINING_SEED, *EXTRA_SEEDS)
 SEEDED = {
     "diffusion": ("diffusion_ddpm100",),
     REFLOW_TEACHER: (
@@ -349,12 +350,14 @@ SEEDED = {
 
 
 def seeded(run: str, seed: int) -> str:
-    """The training run `run` repeated with `seed`: "diffusion", 1001 -> "diffusion_seed1001"."""
-    return f"{run}_seed{seed}"
+    """The training run `run` repeated with `seed`: "diffusion", 1001 -> "diffusion_seed1001" (`run` itself
+    for TRAINING_SEED)."""
+    return run if seed == TRAINING_SEED else f"{run}_seed{seed}"
 
 
 def seeded_setting(setting: str, seed: int) -> str:
-    """The setting `setting` of the run trained with `seed`: "diffusion_ddpm100" -> "diffusion_seed1001_ddpm100"."""
+    """The setting `setting` of the run trained with `seed`: "diffusion_ddpm100" -> "diffusion_seed1001_ddpm100"
+    (`setting` itself for TRAINING_SEED)."""
     run = SETTINGS[setting][0]
     return seeded(run, seed) + setting.removeprefix(run)
 
@@ -403,7 +406,7 @@ def training_seed(run: str) -> int:
 def reflow_source(run: str, budget: int) -> tuple[str, int]:
     """(teacher run, step): the checkpoint that draws the reflow run `run`'s pairs and gives a warm-started
     run its first weights. The teacher is `REFLOW_TEACHER` trained with `run`'s seed."""
-    teacher = seeded(REFLOW_TEACHER, training_seed(run)) if run in REPEATS else REFLOW_TEACHER
+    teacher = seeded(REFLOW_TEACHER, training_seed(run))
     return teacher, round(budget * REFLOW_TEACHER_FRACTION[base_run(run)])
 
 

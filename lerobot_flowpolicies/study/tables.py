@@ -18,7 +18,7 @@ from lerobot_flowpolicies.study.settings import (
     SEEDED,
     SEEDED_LARGE_EVAL,
     SETTINGS,
-    TRAINING_SEED,
+    TRAINING_SEEDS,
     builds_on,
     nfe,
     seeded_setting,
@@ -197,8 +197,7 @@ def inherited(results_dir: Path, training_run: str) -> dict:
 
 def own_reference(setting: str) -> str:
     """DDPM-100 of `setting`'s training seed: "flow_unet_seed1001_k10" -> "diffusion_seed1001_ddpm100"."""
-    seed = training_seed(SETTINGS[setting][0])
-    return REFERENCE if seed == TRAINING_SEED else seeded_setting(REFERENCE, seed)
+    return seeded_setting(REFERENCE, training_seed(SETTINGS[setting][0]))
 
 
 def large_eval_table(results: dict[str, dict], results_dir: Path) -> list[str]:
@@ -282,13 +281,14 @@ def held_out_table(results: dict[str, dict], hidden: tuple[str, ...] = ()) -> li
     chosen = {s: base for s, base in CHOSEN_ON_SCREEN.items() if s in results and base in results and s not in hidden}
     if REFERENCE not in results:
         return rows
+    held = {s: held_out(r) for s, r in results.items()}
     for setting, base in {REFERENCE: None, **chosen}.items():
-        r = held_out(results[setting])
+        r = held[setting]
         rate, lo, hi = success_interval(r["successes"])
         seeds = f"{r['env_seeds'][0]}-{r['env_seeds'][1]}"
         reference = own_reference(setting)
-        against_reference = sign_test_cells(r, held_out(results[reference])) if reference in results else "| |"
-        against = f"{sign_test_cells(r, held_out(results[base]))} | {against_reference}" if base else "| | | | |"
+        against_reference = sign_test_cells(r, held[reference]) if reference in held else "| |"
+        against = f"{sign_test_cells(r, held[base])} | {against_reference}" if base else "| | | | |"
         rows.append(
             f"| {setting} | {base or ''} | {seeds} | {rate:.1f} ({lo:.1f}-{hi:.1f}) "
             f"| {r['avg_max_reward']:.3f} | {outcome_cells(r)} | {against} |"
@@ -301,22 +301,21 @@ def seed_table(finals: dict[str, dict], n_episodes: int = 100) -> list[str]:
     (a seed without that result is left empty), the mean and standard deviation of the success rate over the
     seeds that have it, and its pairing with DDPM-100 of the same seed: the episodes only one of the two
     succeeds on, per seed ("–" where either lacks the result), and the sign test on their sums over the seeds."""
-    seeds = (TRAINING_SEED, *EXTRA_SEEDS)
     digits = 0 if n_episodes <= 100 else 1  # 400 episodes move a rate by 0.25 points
     rows = [
         "| setting | "
-        + " | ".join(f"seed {seed}: success %, avg max reward" for seed in seeds)
+        + " | ".join(f"seed {seed}: success %, avg max reward" for seed in TRAINING_SEEDS)
         + f" | seeds | success % over seeds (mean ± sd) | only this one / only {REFERENCE} of its seed "
         "| sign test p, summed over seeds |",
-        "|---|" + "---:|" * (len(seeds) + 4),
+        "|---|" + "---:|" * (len(TRAINING_SEEDS) + 4),
     ]
 
     def final(setting: str, seed: int) -> dict | None:
-        r = finals.get(setting if seed == TRAINING_SEED else seeded_setting(setting, seed))
+        r = finals.get(seeded_setting(setting, seed))
         return r if r is not None and r["n_episodes"] == n_episodes else None
 
     for setting in [s for names in SEEDED.values() for s in names]:
-        results = [final(setting, seed) for seed in seeds]
+        results = [final(setting, seed) for seed in TRAINING_SEEDS]
         rates = [None if r is None else 100 * sum(r["successes"]) / r["n_episodes"] for r in results]
         cells = [
             "" if r is None else f"{rate:.{digits}f}, {r['avg_max_reward']:.3f}"
@@ -324,7 +323,7 @@ def seed_table(finals: dict[str, dict], n_episodes: int = 100) -> list[str]:
         ]
         ran = [rate for rate in rates if rate is not None]
         spread = f"{statistics.mean(ran):.1f} ± {statistics.stdev(ran):.1f}" if len(ran) > 1 else ""
-        references = [final(REFERENCE, seed) for seed in seeds]
+        references = [final(REFERENCE, seed) for seed in TRAINING_SEEDS]
         counts = [  # per seed, None where it or its DDPM-100 lacks the result
             only_counts(r, ref) if r is not None and ref is not None else None
             for r, ref in zip(results, references, strict=True)
@@ -371,11 +370,9 @@ def write_block(report: Path, name: str, table: str) -> None:
 # the far-off overlap table: DDPM-100 and the one-call finalist of each training seed, flow K = 10, the shipped student
 FINALIST = "flow_unet_k1_chained0.75_stall0.08_stallcandidates16"
 FAR_OFF_OVERLAP = (
-    REFERENCE,
-    *(seeded_setting(REFERENCE, seed) for seed in EXTRA_SEEDS),
+    *(seeded_setting(REFERENCE, seed) for seed in TRAINING_SEEDS),
     "flow_unet_k10",
-    FINALIST,
-    *(seeded_setting(FINALIST, seed) for seed in EXTRA_SEEDS),
+    *(seeded_setting(FINALIST, seed) for seed in TRAINING_SEEDS),
     f"{CHAINED}_stall0.08_stallcandidates16",
 )
 
