@@ -2,9 +2,9 @@
 
     python scripts/pusht_report.py
 
-Writes report/results/pusht_table.md, pusht_paired.md, pusht_500.md (and pusht_500_summary.md, the report's
-rows of it), pusht_held_out.md (the settings chosen on the 100-episode screen, on the 400 env seeds of the 500
-it did not use; pusht_held_out_summary.md, the report's rows of it), pusht_seeds.md, pusht_gifs.md (the
+Writes report/results/pusht_table.md, pusht_paired.md, pusht_500.md, pusht_held_out.md (the settings chosen
+on the 100-episode screen, on the 400 env seeds of the 500 it did not use; pusht_held_out_summary.md, the
+report's rows of it), pusht_seeds.md, pusht_gifs.md (the
 rollout GIFs, each with its episode's outcome and max reward), pusht_gifs_summary.md (four of them) and
 pusht_far_off_overlap.md (the env seeds far off with both of two settings, `tables.FAR_OFF_OVERLAP`), and
 the same tables into report/report.md and report/details.md wherever their markers of the same names stand,
@@ -29,7 +29,6 @@ import matplotlib.pyplot as plt
 
 from lerobot_flowpolicies.study.settings import LARGE_EVAL_EPISODES, LARGE_EVAL_PREFIX, REFERENCE, SETTINGS, nfe
 from lerobot_flowpolicies.study.tables import (
-    DETAILS_ONLY_500,
     DETAILS_ONLY_HELD_OUT,
     FAR_OFF,
     LEARNING_CURVES,
@@ -116,7 +115,6 @@ def main() -> None:
         "pusht_table": lines,
         "pusht_paired": paired,
         "pusht_500": large_eval_table(large, RESULTS),
-        "pusht_500_summary": large_eval_table({s: r for s, r in large.items() if s not in DETAILS_ONLY_500}, RESULTS),
         "pusht_held_out": held_out_table(large),
         "pusht_held_out_summary": held_out_table(large, hidden=DETAILS_ONLY_HELD_OUT),
         "pusht_seeds": seed_table(finals),
