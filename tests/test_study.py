@@ -5,6 +5,7 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -212,9 +213,20 @@ def test_the_runner_trains_a_reflow_runs_teacher_before_it(pusht_study, policies
     assert calls == [(run, 5_000 if "warm" in run else 20_000, teachers.get(run)) for run in expected]
 
 
-def test_a_teacher_whose_results_all_exist_is_trained_only_up_to_the_checkpoint_its_student_needs(pusht_study):
+def test_a_teacher_whose_results_all_exist_is_trained_only_up_to_the_checkpoint_its_student_needs(
+    pusht_study, monkeypatch
+):
     cmd = [sys.executable, "-c", FAKE_TRAINER, str(pusht_study.work / "run"), "100,200,300", "0"]
     segments = []
+    held = runner.paused
+
+    @contextmanager
+    def slow_after_evaluating(trainer, resume=True):  # a loaded machine: the runner lags behind its trainer
+        with held(trainer, resume):
+            yield
+        time.sleep(0.5)
+
+    monkeypatch.setattr(runner, "paused", slow_after_evaluating)
     pusht_study.trainer_command = lambda run, steps, budget: cmd
     pusht_study.record_segment = lambda run, from_step, to_step, wall, cmd: segments.append((from_step, to_step))
     pusht_study.evaluate_ready = lambda run, steps: (pusht_study.work / "run" / f"seen_{segments[-1][1]}").touch()

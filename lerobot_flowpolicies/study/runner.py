@@ -60,13 +60,15 @@ def write_result(path: Path, data: dict) -> None:
 
 
 @contextmanager
-def paused(trainer: subprocess.Popen) -> Iterator[None]:
-    """Hold the trainer stopped (SIGSTOP) for the block, and continue it (SIGCONT) however the block ends."""
+def paused(trainer: subprocess.Popen, resume: bool = True) -> Iterator[None]:
+    """Hold the trainer stopped (SIGSTOP) for the block, and continue it (SIGCONT) however the block ends, unless
+    `resume` is False: then it stays held until it is terminated."""
     trainer.send_signal(signal.SIGSTOP)
     try:
         yield
     finally:
-        trainer.send_signal(signal.SIGCONT)
+        if resume:
+            trainer.send_signal(signal.SIGCONT)
 
 
 def evaluation_points(setting: str, steps: int) -> list[tuple[int, int]]:
@@ -288,9 +290,10 @@ class Study:
         try:
             yield trainer
         finally:
-            stopped = trainer.poll() is None  # still running when the block ends: stopped on purpose
+            stopped = trainer.poll() is None  # still running (or held) when the block ends: stopped on purpose
             if stopped:
                 trainer.terminate()
+                trainer.send_signal(signal.SIGCONT)  # a held trainer takes the signal as it continues
                 trainer.wait()
         if not stopped and trainer.returncode != 0:
             raise SystemExit(f"training {run} failed (exit {trainer.returncode}); see {log_path}")
@@ -324,9 +327,10 @@ class Study:
         with self.trainer_process(run, cmd) as trainer:
             for from_step, to_step, wall in self.saved_checkpoints(run, trainer, start_step):
                 self.record_segment(run, from_step, to_step, wall, cmd)
-                with paused(trainer):
+                done = stop_at is not None and to_step >= stop_at
+                with paused(trainer, resume=not done):
                     self.evaluate_ready(run, steps)
-                if stop_at is not None and to_step >= stop_at:
+                if done:  # terminated still held: it trains no further than this checkpoint
                     break
 
     def train_and_evaluate(self, run: str, steps: int, budget: int, teacher_step: int | None = None) -> None:
