@@ -17,8 +17,8 @@ from torch import Tensor
 
 
 def pairs_metadata(path: str | Path) -> dict:
-    """The table's description: teacher, teacher_steps, repo_id, num_frames, pairs_per_frame, horizon,
-    n_obs_steps, seed."""
+    """The table's description: teacher, teacher_type (where recorded), teacher_steps, repo_id, num_frames,
+    pairs_per_frame, horizon, n_obs_steps, seed."""
     with safe_open(str(path), "pt") as f:
         return json.loads(f.metadata()["reflow_pairs"])
 

@@ -10,6 +10,9 @@ TRAININGS: dict[str, tuple[str, dict]] = {
     "regression_unet": ("regression_unet", {}),
     "flow_unet": ("flow_unet", {}),
     "flow_unet_reflow": ("flow_unet", {"reflow_pairs_path": "{pairs}", "num_inference_steps": 1}),
+    # the same student on pairs drawn by LeRobot's diffusion (DDIM-10 of DDPM-100's checkpoint): does a one-call
+    # student take its teacher's network's behaviour on the starts where flow's fails far off?
+    "flow_unet_reflow_ddpm": ("flow_unet", {"reflow_pairs_path": "{pairs}", "num_inference_steps": 1}),
     # reflow as Liu et al. run it: the student starts from its teacher's weights (lerobot-train's
     # pretrained_path) and is fine-tuned on the teacher's pairs
     "flow_unet_reflow_warm": (
@@ -77,9 +80,15 @@ TRAININGS["ofp_unet_denoised_scale0.1"] = (
 )
 OFP_RUNS = ("ofp_unet", "ofp_unet_no_guidance", "ofp_unet_denoised", "ofp_unet_denoised_scale0.1")
 REFLOW_TEACHER = "flow_unet"
+# reflow runs whose pairs another run's checkpoint draws (LeRobot's diffusion with DDIM, `draw_reflow_pairs`)
+REFLOW_TEACHERS: dict[str, str] = {"flow_unet_reflow_ddpm": "diffusion"}
 # reflow run -> the fraction of the budget at which the teacher checkpoint is taken; a run that starts from
 # the teacher's weights trains for the rest of the budget, so that teacher and student steps add up to it
-REFLOW_TEACHER_FRACTION: dict[str, float] = {"flow_unet_reflow": 1.0, "flow_unet_reflow_warm": 0.75}
+REFLOW_TEACHER_FRACTION: dict[str, float] = {
+    "flow_unet_reflow": 1.0,
+    "flow_unet_reflow_ddpm": 1.0,
+    "flow_unet_reflow_warm": 0.75,
+}
 # runs trained for fewer steps than the budget, so that their training costs the wall time of the run named
 # here at the full budget: steps = budget x (that run's step time / this run's), both from one benchmark
 EQUAL_WALL: dict[str, tuple[str, str]] = {
@@ -116,6 +125,7 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     "flow_unet_k10_temperature0.5": ("flow_unet", {"num_inference_steps": 10, "sampling_temperature": 0.5}),
     "flow_unet_k1_temperature0.5": ("flow_unet", {"num_inference_steps": 1, "sampling_temperature": 0.5}),
     "flow_unet_reflow_k1": ("flow_unet_reflow", {"num_inference_steps": 1}),
+    "flow_unet_reflow_ddpm_k1": ("flow_unet_reflow_ddpm", {"num_inference_steps": 1}),
     "flow_unet_reflow_warm_k1": ("flow_unet_reflow_warm", {"num_inference_steps": 1}),
     # the one-step finalist's temperature sweep, down to a deterministic policy (T = 0: no randomness at all)
     **{
@@ -178,6 +188,11 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     **{
         f"flow_unet_k1_chained{t}": ("flow_unet", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.25, 0.5, 0.75, 0.9)
+    },
+    # the student of diffusion's pairs chained at the warm student's t0 and at flow_unet's
+    **{
+        f"flow_unet_reflow_ddpm_k1_chained{t}": ("flow_unet_reflow_ddpm", {"num_inference_steps": 1, "chain_time": t})
+        for t in (0.25, 0.75)
     },
     # chained sampling of the consistency student at one call: its jump u(z, t0, 1) from the chained start
     **{
@@ -248,13 +263,15 @@ SETTINGS.update(
 # candidates after a stall (stall_candidates M): a chunk drawn after a stall is the farthest-travelling of M, for
 # the restarted student at M = 4, 16 and 64, and at M = 16 for the same student chained and restarted at T = 0.75
 # and 1, for flow_unet at one call, chained at its t0 = 0.75 and restarted at the same d (and with M = 1), and for
-# the consistency student chained at its t0 = 0.75 (the highest average max reward of the one-call settings)
+# the consistency student chained at its t0 = 0.75 (the highest average max reward of the one-call settings), and
+# the student of diffusion's pairs chained at flow_unet's t0
 STALL_CANDIDATES = {  # chained setting -> M
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25": (4, 16, 64),
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": (16,),
     "flow_unet_reflow_warm_k1_chained0.25": (16,),
     "flow_unet_k1_chained0.75": (1, 16),
     "consistency_unet_k1_chained0.75": (16,),
+    "flow_unet_reflow_ddpm_k1_chained0.75": (16,),
 }
 SETTINGS.update(
     {
@@ -405,8 +422,8 @@ def training_seed(run: str) -> int:
 
 def reflow_source(run: str, budget: int) -> tuple[str, int]:
     """(teacher run, step): the checkpoint that draws the reflow run `run`'s pairs and gives a warm-started
-    run its first weights. The teacher is `REFLOW_TEACHER` trained with `run`'s seed."""
-    teacher = seeded(REFLOW_TEACHER, training_seed(run))
+    run its first weights. The teacher is `REFLOW_TEACHERS`' (else `REFLOW_TEACHER`) trained with `run`'s seed."""
+    teacher = seeded(REFLOW_TEACHERS.get(base_run(run), REFLOW_TEACHER), training_seed(run))
     return teacher, round(budget * REFLOW_TEACHER_FRACTION[base_run(run)])
 
 
