@@ -193,6 +193,53 @@ def test_reflow_trains_from_a_flow_checkpoint_and_evaluates(tiny_pusht, tmp_path
     assert overall["n_episodes"] == 1
 
 
+def test_reflow_pairs_from_lerobots_diffusion_are_its_ddim_samples_from_the_tables_noise(tiny_pusht, tmp_path):
+    import torch
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.datasets.factory import resolve_delta_timestamps
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
+    from lerobot.policies.factory import make_pre_post_processors
+    from policy_helpers import tiny_policy
+    from torch.utils.data import default_collate
+
+    from lerobot_flowpolicies.common.reflow_pairs import load_reflow_pairs, pairs_metadata
+    from lerobot_flowpolicies.flow_unet.draw_reflow_pairs import load_pair_teacher
+
+    teacher = train_tiny("diffusion", tiny_pusht.root, tmp_path / "teacher")
+    pairs = tmp_path / "pairs.safetensors"
+    run(
+        str(BIN / "lerobot-flowpolicies-reflow-pairs"),
+        f"--teacher={teacher}",
+        f"--repo-id={tiny_pusht.repo_id}",
+        f"--root={tiny_pusht.root}",
+        f"--output={pairs}",
+        "--pairs-per-frame=2",
+        "--num-steps=2",
+        "--batch-size=64",
+    )
+    noise, action = load_reflow_pairs(pairs)
+    assert noise.shape == action.shape == (tiny_pusht.num_frames, 2, 16, 2)
+    assert pairs_metadata(pairs)["teacher_type"] == "diffusion"
+    config = PreTrainedConfig.from_pretrained(teacher)
+    assert config.noise_scheduler_type == "DDPM"  # as trained: the table is drawn with DDIM all the same
+    config.noise_scheduler_type, config.num_inference_steps = "DDIM", 2
+    ddim = DiffusionPolicy.from_pretrained(teacher, config=config).eval().diffusion
+    preprocessor, _ = make_pre_post_processors(config, pretrained_path=str(teacher))
+    dataset = LeRobotDataset(
+        tiny_pusht.repo_id, root=tiny_pusht.root, delta_timestamps=resolve_delta_timestamps(config, tiny_pusht.meta)
+    )
+    for i in (0, tiny_pusht.num_frames - 1):
+        with torch.no_grad():
+            cond = ddim._prepare_global_conditioning(preprocessor(default_collate([dataset[i]])))
+            expected = ddim.conditional_sample(2, global_cond=cond.expand(2, -1), noise=noise[i])
+        torch.testing.assert_close(action[i], expected, rtol=1e-4, atol=1e-5)
+    assert not torch.allclose(action, noise)
+    tiny_policy("regression_unet").save_pretrained(tmp_path / "regression")
+    with pytest.raises(TypeError, match="'regression_unet' policy; a reflow teacher is flow_unet or diffusion"):
+        load_pair_teacher(tmp_path / "regression", 2)
+
+
 def test_reflow_pairs_hold_the_teachers_solution_for_each_frame_and_train_a_student(tiny_pusht, tmp_path):
     import torch
     from lerobot.datasets.factory import resolve_delta_timestamps

@@ -19,7 +19,14 @@ from lerobot_flowpolicies.study import runner
 from lerobot_flowpolicies.study.benchmark import stalled_chunk_latencies
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
 from lerobot_flowpolicies.study.runner import Study, evaluation_points, settings_of, write_result
-from lerobot_flowpolicies.study.settings import EPISODE_SAMPLING_OPTIONS, FINAL_ONLY, LARGE_EVAL, SETTINGS, run_steps
+from lerobot_flowpolicies.study.settings import (
+    EPISODE_SAMPLING_OPTIONS,
+    FINAL_ONLY,
+    LARGE_EVAL,
+    SETTINGS,
+    reflow_source,
+    run_steps,
+)
 from lerobot_flowpolicies.study.tables import (
     SCREEN_EPISODES,
     far_off_overlap_table,
@@ -179,6 +186,26 @@ def test_a_warm_started_reflow_run_fine_tunes_its_teachers_checkpoint_for_the_re
     cold = pusht_study.trainer_command("flow_unet_reflow", 20_000, 20_000)
     assert not any(flag.startswith("--policy.pretrained_path") for flag in cold)
     assert f"--policy.reflow_pairs_path={pusht_study.work / 'reflow_pairs_flow_unet_020000.safetensors'}" in cold
+
+
+def test_a_reflow_run_of_diffusions_pairs_draws_them_from_the_shipped_ddpm_checkpoint_without_training_it(
+    pusht_study,
+):
+    assert reflow_source("flow_unet_reflow_ddpm", 20_000) == ("diffusion", 20_000)
+    assert reflow_source("flow_unet_reflow", 20_000) == ("flow_unet", 20_000)
+    assert run_steps("flow_unet_reflow_ddpm", 20_000, {"rows": []}) == 20_000  # a cold student: the whole budget
+    assert pusht_study.trained_checkpoint("diffusion", 20_000) == pusht_study.repo / "report/checkpoints/diffusion"
+    drawn = []
+    pusht_study.draw_reflow_pairs = lambda run, teacher, step: drawn.append((run, teacher, step))
+    flags = pusht_study.trainer_command("flow_unet_reflow_ddpm", 20_000, 20_000)
+    assert drawn == [("flow_unet_reflow_ddpm", "diffusion", 20_000)]
+    pairs = pusht_study.work / "reflow_pairs_diffusion_020000.safetensors"
+    assert f"--policy.reflow_pairs_path={pairs}" in flags and "--policy.type=flow_unet" in flags
+    assert not any(flag.startswith("--policy.pretrained_path") for flag in flags)
+    calls = []
+    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append(run)
+    pusht_study.run(["flow_unet_reflow_ddpm"], 20_000, {"rows": []})
+    assert calls == ["flow_unet_reflow_ddpm"]  # diffusion is not trained again
 
 
 def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_seed(pusht_study):

@@ -285,14 +285,14 @@ SETTINGS.update(
 )
 
 # settings evaluated once more at their final checkpoint on LARGE_EVAL_EPISODES episodes (the env seeds of the
-# 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression,
-# flow at 1, 2, 4 and 10 steps, the one-step finalists (the warm-started student at temperatures 1 to 0, the
-# cold reflow student, MeanFlow), the shortcut model, the distribution-matching and consistency students (the
-# latter's best one-call setting on the screen, and two calls), chained sampling's best t0 on the 100-episode
-# screen for flow_unet and the consistency student at one call and for the student at each temperature, the
-# chained student's best stall distance on that screen, and OFP's best one-call setting there (self-consistency
-# alone, from its warm start) with the setting it changes, the shipped student's best correlated noise there, the
-# best two candidate settings there and the best two of candidates after a stall
+# 100-episode evaluation and 400 more): every setting of the summary table, i.e. diffusion's samplers, regression, flow
+# at 1, 2, 4 and 10 steps, the one-step finalists (the warm-started student at temperatures 1 to 0, the cold reflow
+# student of flow's pairs and of diffusion's, MeanFlow), the shortcut model, the distribution-matching and consistency
+# students (the latter's best one-call setting on the screen, and two calls), chained sampling's best t0 on the
+# 100-episode screen for flow_unet and the consistency student at one call and for the student at each temperature, the
+# chained student's best stall distance on that screen, and OFP's best one-call setting there (self-consistency alone,
+# from its warm start) with the setting it changes, the shipped student's best correlated noise there, the best two
+# candidate settings there and the best two of candidates after a stall
 LARGE_EVAL_EPISODES = 500
 LARGE_EVAL_PREFIX = f"episodes{LARGE_EVAL_EPISODES}_"  # of their result files: episodes500_step_<N>.json
 LARGE_EVAL = (
@@ -309,6 +309,7 @@ LARGE_EVAL = (
     "flow_unet_k2",
     "flow_unet_k4",
     "flow_unet_reflow_k1",
+    "flow_unet_reflow_ddpm_k1",
     "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_warm_k1_temperature0.5",
     "flow_unet_reflow_warm_k1_temperature0.25",

@@ -33,6 +33,7 @@ LEARNING_CURVES = (
     "flow_unet_k1",
     "flow_unet_k10",
     "flow_unet_reflow_k1",
+    "flow_unet_reflow_ddpm_k1",
     "flow_unet_reflow_warm_k1",
     "meanflow_unet_k1",
     "meanflow_unet_equal_wall_k1",
