@@ -4,7 +4,7 @@ and the figures. Overrides are policy-config fields; `policy_flags` turns them i
 from pathlib import Path
 
 # training run -> (policy type, config overrides); "{pairs}" is the reflow pairs table drawn from a checkpoint
-# of the flow_unet run (`REFLOW_TEACHER`, `reflow_source`), "{teacher}" that checkpoint
+# of the flow_unet run or of the run `REFLOW_TEACHERS` names (`reflow_source`), "{teacher}" that checkpoint
 TRAININGS: dict[str, tuple[str, dict]] = {
     "diffusion": ("diffusion", {}),
     "regression_unet": ("regression_unet", {}),
