@@ -14,8 +14,8 @@ its wall time) until it is removed. Recorded commands name paths relative to the
 Reflow draws its fixed pairs (`lerobot-flowpolicies-reflow-pairs`, timed as part of its training) from a
 checkpoint of its teacher run, flow_unet or diffusion, of its seed (`settings.reflow_source`; the shipped copy
 of that run's final checkpoint serves where the study's own is gone): where neither pairs nor checkpoint exist,
-that run is trained first. A warm-started reflow run also starts from that checkpoint's weights and trains for the rest of
-the budget; the teacher's training up to that checkpoint is recorded with it.
+that run is trained first. A warm-started reflow run also starts from that checkpoint's weights and trains for
+the rest of the budget; the teacher's training up to that checkpoint is recorded with it.
 """
 
 import json
