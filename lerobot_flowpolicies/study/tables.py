@@ -41,6 +41,7 @@ LEARNING_CURVES = (
 )
 # the report's held-out table: the settings of `CHOSEN_ON_SCREEN` but these, which details.md's alone holds
 DETAILS_ONLY_HELD_OUT = (
+    "flow_unet_reflow_ddpm_k1",
     "ofp_unet_no_guidance_k1_chained0.15",
     "dmd_unet_k1_temperature0.5",
     "consistency_unet_k1_chained0.75",
@@ -197,10 +198,11 @@ FINALIST_CHANGES = {
     f"{CHAINED}_stall0.08_stallcandidates16": f"{CHAINED}_stall0.08",
     "flow_unet_k1_chained0.75_stall0.08_stallcandidates16": "flow_unet_k1_chained0.75",
 }
-# settings chosen on the screen -> the setting each changes; both, and DDPM-100, compared on the env seeds the
-# screen did not use
+# settings chosen on the screen (or, as the student of diffusion's pairs, set before it) -> the setting each
+# changes; both, and DDPM-100, compared on the env seeds the screen did not use
 CHOSEN_ON_SCREEN = {
     "flow_unet_reflow_warm_k1_temperature0.5": "flow_unet_reflow_warm_k1",
+    "flow_unet_reflow_ddpm_k1": "flow_unet_reflow_k1",
     "dmd_unet_k1_temperature0.5": "flow_unet_reflow_warm_k1_temperature0.5",
     "flow_unet_k1_chained0.75": "flow_unet_k1",
     "consistency_unet_k1_chained0.75": "consistency_unet_k1",
