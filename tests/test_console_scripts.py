@@ -193,6 +193,21 @@ def test_reflow_trains_from_a_flow_checkpoint_and_evaluates(tiny_pusht, tmp_path
     assert overall["n_episodes"] == 1
 
 
+def draw_tiny_pairs(teacher: Path, tiny_pusht, pairs: Path) -> Path:
+    """The reflow pairs table of `teacher` on the tiny dataset: 2 pairs per frame, 2 teacher steps each."""
+    run(
+        str(BIN / "lerobot-flowpolicies-reflow-pairs"),
+        f"--teacher={teacher}",
+        f"--repo-id={tiny_pusht.repo_id}",
+        f"--root={tiny_pusht.root}",
+        f"--output={pairs}",
+        "--pairs-per-frame=2",
+        "--num-steps=2",
+        "--batch-size=64",
+    )
+    return pairs
+
+
 def test_reflow_pairs_from_lerobots_diffusion_are_its_ddim_samples_from_the_tables_noise(tiny_pusht, tmp_path):
     import torch
     from lerobot.configs.policies import PreTrainedConfig
@@ -207,17 +222,7 @@ def test_reflow_pairs_from_lerobots_diffusion_are_its_ddim_samples_from_the_tabl
     from lerobot_flowpolicies.flow_unet.draw_reflow_pairs import load_pair_teacher
 
     teacher = train_tiny("diffusion", tiny_pusht.root, tmp_path / "teacher")
-    pairs = tmp_path / "pairs.safetensors"
-    run(
-        str(BIN / "lerobot-flowpolicies-reflow-pairs"),
-        f"--teacher={teacher}",
-        f"--repo-id={tiny_pusht.repo_id}",
-        f"--root={tiny_pusht.root}",
-        f"--output={pairs}",
-        "--pairs-per-frame=2",
-        "--num-steps=2",
-        "--batch-size=64",
-    )
+    pairs = draw_tiny_pairs(teacher, tiny_pusht, tmp_path / "pairs.safetensors")
     noise, action = load_reflow_pairs(pairs)
     assert noise.shape == action.shape == (tiny_pusht.num_frames, 2, 16, 2)
     assert pairs_metadata(pairs)["teacher_type"] == "diffusion"
@@ -251,17 +256,7 @@ def test_reflow_pairs_hold_the_teachers_solution_for_each_frame_and_train_a_stud
     from lerobot_flowpolicies.flow_unet.modeling_flow_unet import FlowUnetPolicy
 
     teacher = train_tiny("flow_unet", tiny_pusht.root, tmp_path / "teacher", "--seed=7")  # the students': 1000
-    pairs = tmp_path / "pairs.safetensors"
-    run(
-        str(BIN / "lerobot-flowpolicies-reflow-pairs"),
-        f"--teacher={teacher}",
-        f"--repo-id={tiny_pusht.repo_id}",
-        f"--root={tiny_pusht.root}",
-        f"--output={pairs}",
-        "--pairs-per-frame=2",
-        "--num-steps=2",
-        "--batch-size=64",
-    )
+    pairs = draw_tiny_pairs(teacher, tiny_pusht, tmp_path / "pairs.safetensors")
     noise, action = load_reflow_pairs(pairs)
     assert noise.shape == action.shape == (tiny_pusht.num_frames, 2, 16, 2)
     # frame i's pairs: the teacher's 2-step solution from each noise chunk, for frame i's observation window
