@@ -82,10 +82,16 @@ def success_interval(successes: list[bool]) -> tuple[float, float, float]:
 NEAR_MISS, FAR_OFF = 0.9, 0.5  # max reward at or above which a failed episode ended just short; below: far off
 
 
+def far_off(result: dict, n: int | None = None) -> set[int]:
+    """The indices, among `result`'s first `n` episodes (all by default), of those that ended far off (max
+    reward < FAR_OFF): failures all, as a success has max reward 1."""
+    return {i for i, m in enumerate(result["max_rewards"][:n]) if m < FAR_OFF}
+
+
 def outcome_cells(result: dict) -> str:
-    """The failed episodes that ended just short (max reward >= NEAR_MISS) and far off (< FAR_OFF): table cells."""
+    """The failed episodes that ended just short (max reward >= NEAR_MISS) and far off (`far_off`): table cells."""
     failed = [m for m, ok in zip(result["max_rewards"], result["successes"], strict=True) if not ok]
-    return f"{sum(m >= NEAR_MISS for m in failed)} | {sum(m < FAR_OFF for m in failed)}"
+    return f"{sum(m >= NEAR_MISS for m in failed)} | {len(far_off(result))}"
 
 
 def gif_row(setting: str, result: dict) -> str:
@@ -342,12 +348,6 @@ FAR_OFF_OVERLAP = (
     *(seeded_setting(FINALIST, seed) for seed in TRAINING_SEEDS),
     f"{CHAINED}_stall0.08_stallcandidates16",
 )
-
-
-def far_off(result: dict, n: int | None = None) -> set[int]:
-    """The indices, among `result`'s first `n` episodes (all by default), of those that ended far off (max
-    reward < FAR_OFF)."""
-    return {i for i, m in enumerate(result["max_rewards"][:n]) if m < FAR_OFF}
 
 
 def far_off_overlap_table(results: dict[str, dict], settings: tuple[str, ...] = FAR_OFF_OVERLAP) -> list[str]:
