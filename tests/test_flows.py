@@ -10,6 +10,7 @@ from lerobot_flowpolicies.flows import (
     consistency_target,
     contraction,
     couple,
+    ddpm_times,
     denoised,
     densest,
     distribution_matching_direction,
@@ -149,6 +150,27 @@ def test_time_samplers():
     assert float((t == t_end).float().mean()) == pytest.approx(0.75, abs=0.02)
     with pytest.raises(ValueError, match="Unknown time distribution"):
         sample_time(3, "beta")
+
+
+def test_ddpm_times_are_its_noise_levels_on_the_linear_path_weighted_as_its_epsilon_loss():
+    alphas_cumprod = torch.linspace(0.99, 0.01, 5, dtype=torch.float64)
+    times, weights = ddpm_times(alphas_cumprod)
+    assert bool((times.diff() < 0).all()) and float(weights.sum()) == pytest.approx(1.0)
+    torch.manual_seed(0)
+    x1, eps, v_hat = torch.randn(3, 5, 8, dtype=torch.float64)
+    a, b = alphas_cumprod.sqrt()[:, None], (1 - alphas_cumprod).sqrt()[:, None]
+    x_t, v = linear_path(eps, x1, times)
+    torch.testing.assert_close(x_t, (a * x1 + b * eps) / (a + b))  # the same point as DDPM's, rescaled
+    eps_hat = x_t - times[:, None] * v_hat  # the noise a velocity estimate implies
+    epsilon_loss, velocity_loss = ((eps_hat - eps) ** 2).sum(1), ((v_hat - v) ** 2).sum(1)
+    torch.testing.assert_close(epsilon_loss, times**2 * velocity_loss)
+    torch.testing.assert_close(weights, times**2 / (times**2).sum())
+    drawn = sample_time(40_000, "ddpm", alphas_cumprod=alphas_cumprod, generator=torch.Generator().manual_seed(0))
+    assert set(drawn.tolist()) <= set(times.tolist())
+    frequencies = torch.stack([(drawn == t).double().mean() for t in times])
+    torch.testing.assert_close(frequencies, weights, atol=0.01, rtol=0)
+    with pytest.raises(ValueError, match="needs the DDPM schedule"):
+        sample_time(3, "ddpm")
 
 
 def _toy_average_velocity():

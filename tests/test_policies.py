@@ -6,6 +6,7 @@ import pytest
 import torch
 from learned_checks import CHECKS
 from lerobot.configs.policies import PreTrainedConfig
+from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
 from lerobot.policies.factory import get_policy_class
 from policy_helpers import (
     FORK_FRAMES,
@@ -24,7 +25,7 @@ from lerobot_flowpolicies.common.configuration_unet_policy import PolicyConfigEr
 from lerobot_flowpolicies.common.model_card import make_model_card
 from lerobot_flowpolicies.common.modeling_unet_policy import UnetChunkPolicy
 from lerobot_flowpolicies.common.reflow_pairs import save_reflow_pairs
-from lerobot_flowpolicies.flows import densest, euler, farthest
+from lerobot_flowpolicies.flows import ddpm_times, densest, euler, farthest
 from lerobot_flowpolicies.registry import POLICY_TYPES
 
 
@@ -582,6 +583,20 @@ def test_training_times_follow_the_configured_law(policy_type, tmp_path):
     t = max(times, key=len)[-32:]  # rows drawn from the law in the batch-wide call of every type (MeanFlow's t is
     # the smaller of two draws)
     assert bool(((t > torch.sigmoid(torch.tensor(1.5))) & (t < torch.sigmoid(torch.tensor(2.5)))).all()), t
+
+
+def test_flow_at_ddpm_times_trains_at_the_noise_levels_of_lerobots_diffusion_scheduler():
+    """time_distribution=ddpm: every training time is the linear path's time of one of LeRobot diffusion's DDPM
+    noise levels (its own scheduler, built from the same config fields)."""
+    diffusion = DiffusionPolicy(tiny_config("diffusion"))
+    times, _ = ddpm_times(diffusion.diffusion.noise_scheduler.alphas_cumprod)
+    policy = tiny_policy("flow_unet", time_distribution="ddpm")
+    model, drawn = policy.diffusion, []
+    network = model.velocity
+    model.velocity = lambda x, t, cond: drawn.append(t) or network(x, t, cond)
+    torch.manual_seed(0)
+    model.compute_loss(fork_batch(64))
+    assert bool(torch.isin(drawn[0], times).all()) and float(drawn[0].mean()) > 0.6  # weighted towards the data
 
 
 def test_padded_actions_are_left_out_of_the_loss_when_asked():

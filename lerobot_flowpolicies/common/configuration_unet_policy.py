@@ -1,7 +1,10 @@
 """The configuration our three policies share: LeRobot's `DiffusionConfig`, with Push-T defaults."""
 
 from dataclasses import dataclass, field
+from functools import cache
 
+import torch
+from diffusers.schedulers.scheduling_ddpm import DDPMScheduler
 from lerobot.configs.types import NormalizationMode
 from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
@@ -74,7 +77,9 @@ class GenerativeUnetConfig(UnetPolicyConfig):
 
     Args:
         time_distribution: one of `flows.TIME_DISTRIBUTIONS`; `logit_normal` is sigmoid(mean + std * N(0, 1))
-            with `logit_normal_mean` and `logit_normal_std`.
+            with `logit_normal_mean` and `logit_normal_std`; `ddpm` the noise levels of this config's DDPM
+            scheduler fields (`num_train_timesteps`, `beta_schedule`, `beta_start`, `beta_end`: LeRobot
+            diffusion's), weighted as its epsilon-prediction training weighs them (`flows.ddpm_times`).
     """
 
     time_distribution: str = "uniform"
@@ -98,11 +103,27 @@ class GenerativeUnetConfig(UnetPolicyConfig):
     @property
     def time_law(self) -> dict:
         """The training times' law, as `flows.sample_time` and `flows.sample_meanflow_times` take it."""
-        return {
+        law = {
             "distribution": self.time_distribution,
             "logit_normal_mean": self.logit_normal_mean,
             "logit_normal_std": self.logit_normal_std,
         }
+        if self.time_distribution == "ddpm":
+            law["alphas_cumprod"] = ddpm_alphas_cumprod(
+                self.num_train_timesteps, self.beta_schedule, self.beta_start, self.beta_end
+            )
+        return law
+
+
+@cache
+def ddpm_alphas_cumprod(
+    num_train_timesteps: int, beta_schedule: str, beta_start: float, beta_end: float
+) -> torch.Tensor:
+    """(num_train_timesteps,) cumulative alphas of diffusers' DDPM schedule, as LeRobot's diffusion trains with it."""
+    scheduler = DDPMScheduler(
+        num_train_timesteps=num_train_timesteps, beta_schedule=beta_schedule, beta_start=beta_start, beta_end=beta_end
+    )
+    return scheduler.alphas_cumprod
 
 
 @dataclass

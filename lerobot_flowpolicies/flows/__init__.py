@@ -24,7 +24,7 @@ from lerobot_flowpolicies.flows.reductions import per_sample_mean
 from lerobot_flowpolicies.flows.samplers import euler, meanflow_sample
 from lerobot_flowpolicies.flows.selection import densest, farthest
 from lerobot_flowpolicies.flows.shortcut import sample_shortcut_steps, shortcut_target
-from lerobot_flowpolicies.flows.time_sampling import TIME_DISTRIBUTIONS, sample_meanflow_times, sample_time
+from lerobot_flowpolicies.flows.time_sampling import TIME_DISTRIBUTIONS, ddpm_times, sample_meanflow_times, sample_time
 
 __all__ = [
     "COUPLINGS",
@@ -34,6 +34,7 @@ __all__ = [
     "consistency_target",
     "contraction",
     "couple",
+    "ddpm_times",
     "denoised",
     "densest",
     "distribution_matching_direction",
