@@ -166,7 +166,7 @@ CHECKS = {
             Check(
                 f"reflow_{coupling}",
                 measure_reflow_student,
-                {"coupling": coupling, "teacher_steps": 400, "student_steps": 300},
+                {"coupling": coupling, "teacher_steps": 400, "student_steps": 600},
                 {"error_ratio": Bound(high=0.5), "branch_distance_ratio": Bound(high=0.6)},
             )
             for coupling in ("online_teacher", "fixed_pairs")

@@ -4,7 +4,8 @@
 
 `test_shipped_checkpoints.py` compares a fresh computation with the recorded file, so that a change to the
 plugin that changes what a shipped checkpoint does fails a test. The file records the machine it was written on:
-on that CPU model with the same torch threads the actions must be equal bit for bit; another CPU's kernels, or
+on that CPU model, with the same torch CPU capability (the vector kernels torch runs: one model name, "AMD EPYC",
+covers CPUs with and without AVX-512) and torch threads, the actions must be equal bit for bit; other kernels, or
 another thread count, may round differently (measured: 1 and 2 threads differ in the last bits).
 """
 
@@ -53,7 +54,12 @@ def main() -> None:
     save_file(
         tensors,
         str(RECORD),
-        metadata={"cpu_model": cpu_model(), "torch_threads": str(torch.get_num_threads()), "torch": torch.__version__},
+        metadata={
+            "cpu_model": cpu_model(),
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "torch_threads": str(torch.get_num_threads()),
+            "torch": torch.__version__,
+        },
     )
     print(f"Wrote {RECORD.relative_to(REPO)}: {json.dumps({k: list(v.shape) for k, v in tensors.items()})}")
 

@@ -33,9 +33,11 @@ def cuda_gpus() -> str:
 
 
 def describe_machine(torch_threads: int | None = None) -> str:
-    """CPU model (architecture, OS), usable cores, the torch threads a script pinned (if given) and the CUDA
-    GPUs, e.g. "Intel(R) Xeon(R) Processor (x86_64, Linux), 2 CPU cores, 2 torch threads, no GPU"."""
-    cpu = f"{cpu_model()} ({platform.machine()}, {platform.system()}), {usable_cpu_cores()} CPU cores"
+    """CPU model (architecture, OS, the vector kernels torch runs on it), usable cores, the torch threads a script
+    pinned (if given) and the CUDA GPUs, e.g. "AMD EPYC (x86_64, Linux, AVX512), 2 CPU cores, 2 torch threads, no
+    GPU": one model name may cover CPUs whose kernels round differently."""
+    kernels = torch.backends.cpu.get_cpu_capability()
+    cpu = f"{cpu_model()} ({platform.machine()}, {platform.system()}, {kernels}), {usable_cpu_cores()} CPU cores"
     threads = "" if torch_threads is None else f", {torch_threads} torch thread{'' if torch_threads == 1 else 's'}"
     return f"{cpu}{threads}, {cuda_gpus()}"
 
