@@ -9,6 +9,10 @@ TRAININGS: dict[str, tuple[str, dict]] = {
     "diffusion": ("diffusion", {}),
     "regression_unet": ("regression_unet", {}),
     "flow_unet": ("flow_unet", {}),
+    # flow matching at the noise levels and weights of LeRobot diffusion's DDPM training (epsilon prediction,
+    # squaredcos_cap_v2): is it the training times, not the sampler, that lets DDIM-10 keep DDPM-100's few far-off
+    # failures where flow at K = 10 does not?
+    "flow_unet_ddpm_times": ("flow_unet", {"time_distribution": "ddpm"}),
     "flow_unet_reflow": ("flow_unet", {"reflow_pairs_path": "{pairs}", "num_inference_steps": 1}),
     # the same student on pairs drawn by LeRobot's diffusion (DDIM-10 of DDPM-100's checkpoint): does a one-call
     # student take its teacher's network's behaviour on the starts where flow's fails far off?
@@ -16,6 +20,11 @@ TRAININGS: dict[str, tuple[str, dict]] = {
     # reflow as Liu et al. run it: the student starts from its teacher's weights (lerobot-train's
     # pretrained_path) and is fine-tuned on the teacher's pairs
     "flow_unet_reflow_warm": (
+        "flow_unet",
+        {"reflow_pairs_path": "{pairs}", "pretrained_path": "{teacher}", "num_inference_steps": 1},
+    ),
+    # the same from flow at DDPM's times (its times are this run's: uniform), whose one step from t = 0 it trains
+    "flow_unet_reflow_warm_ddpm_times": (
         "flow_unet",
         {"reflow_pairs_path": "{pairs}", "pretrained_path": "{teacher}", "num_inference_steps": 1},
     ),
@@ -81,13 +90,17 @@ TRAININGS["ofp_unet_denoised_scale0.1"] = (
 OFP_RUNS = ("ofp_unet", "ofp_unet_no_guidance", "ofp_unet_denoised", "ofp_unet_denoised_scale0.1")
 REFLOW_TEACHER = "flow_unet"
 # reflow runs whose pairs another run's checkpoint draws (LeRobot's diffusion with DDIM, `draw_reflow_pairs`)
-REFLOW_TEACHERS: dict[str, str] = {"flow_unet_reflow_ddpm": "diffusion"}
+REFLOW_TEACHERS: dict[str, str] = {
+    "flow_unet_reflow_ddpm": "diffusion",
+    "flow_unet_reflow_warm_ddpm_times": "flow_unet_ddpm_times",
+}
 # reflow run -> the fraction of the budget at which the teacher checkpoint is taken; a run that starts from
 # the teacher's weights trains for the rest of the budget, so that teacher and student steps add up to it
 REFLOW_TEACHER_FRACTION: dict[str, float] = {
     "flow_unet_reflow": 1.0,
     "flow_unet_reflow_ddpm": 1.0,
     "flow_unet_reflow_warm": 0.75,
+    "flow_unet_reflow_warm_ddpm_times": 0.75,
 }
 # runs trained for fewer steps than the budget, so that their training costs the wall time of the run named
 # here at the full budget: steps = budget x (that run's step time / this run's), both from one benchmark
@@ -123,6 +136,7 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     # does the ten-step one lose from narrower?
     "flow_unet_k1_temperature2": ("flow_unet", {"num_inference_steps": 1, "sampling_temperature": 2.0}),
     "flow_unet_k10_temperature0.5": ("flow_unet", {"num_inference_steps": 10, "sampling_temperature": 0.5}),
+    **{f"flow_unet_ddpm_times_k{k}": ("flow_unet_ddpm_times", {"num_inference_steps": k}) for k in (1, 2, 4, 10)},
     "flow_unet_k1_temperature0.5": ("flow_unet", {"num_inference_steps": 1, "sampling_temperature": 0.5}),
     "flow_unet_reflow_k1": ("flow_unet_reflow", {"num_inference_steps": 1}),
     "flow_unet_reflow_ddpm_k1": ("flow_unet_reflow_ddpm", {"num_inference_steps": 1}),
@@ -134,6 +148,22 @@ SETTINGS: dict[str, tuple[str, dict]] = {
             {"num_inference_steps": 1, "sampling_temperature": t},
         )
         for t in (0.5, 0.25, 0)
+    },
+    # the student of flow at DDPM's times, at the shipped student's temperature and with its options
+    **{
+        f"flow_unet_reflow_warm_ddpm_times_k1{name}": (
+            "flow_unet_reflow_warm_ddpm_times",
+            {"num_inference_steps": 1, "sampling_temperature": t} | options,
+        )
+        for name, t, options in [
+            ("", 1.0, {}),
+            ("_temperature0.5", 0.5, {}),
+            (
+                "_temperature0.5_chained0.25_stall0.08_stallcandidates16",
+                0.5,
+                {"chain_time": 0.25, "stall_distance": 0.08, "stall_candidates": 16},
+            ),
+        ]
     },
     # replanning: the one-step student executes 4 or 1 of its 16 actions (n_action_steps) before the next call
     "flow_unet_reflow_warm_k1_actions4": ("flow_unet_reflow_warm", {"num_inference_steps": 1, "n_action_steps": 4}),
@@ -188,6 +218,11 @@ SETTINGS: dict[str, tuple[str, dict]] = {
     **{
         f"flow_unet_k1_chained{t}": ("flow_unet", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.25, 0.5, 0.75, 0.9)
+    },
+    # flow at DDPM's times, chained at flow_unet's t0 and, as its one step from there ends short, at others
+    **{
+        f"flow_unet_ddpm_times_k1_chained{t}": ("flow_unet_ddpm_times", {"num_inference_steps": 1, "chain_time": t})
+        for t in (0.5, 0.75, 0.9)
     },
     # the student of diffusion's pairs chained at the warm student's t0 and at flow_unet's
     **{
@@ -263,13 +298,14 @@ SETTINGS.update(
 # candidates after a stall (stall_candidates M): a chunk drawn after a stall is the farthest-travelling of M, for
 # the restarted student at M = 4, 16 and 64, and at M = 16 for the same student chained and restarted at T = 0.75
 # and 1, for flow_unet at one call, chained at its t0 = 0.75 and restarted at the same d (and with M = 1), and for
-# the consistency student chained at its t0 = 0.75 (the highest average max reward of the one-call settings), and
-# the student of diffusion's pairs chained at flow_unet's t0
+# the consistency student chained at its t0 = 0.75 (the highest average max reward of the one-call settings), the
+# student of diffusion's pairs chained at flow_unet's t0, and flow at DDPM's times chained at each of its t0
 STALL_CANDIDATES = {  # chained setting -> M
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25": (4, 16, 64),
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": (16,),
     "flow_unet_reflow_warm_k1_chained0.25": (16,),
     "flow_unet_k1_chained0.75": (1, 16),
+    **{f"flow_unet_ddpm_times_k1_chained{t}": (16,) for t in (0.5, 0.75, 0.9)},
     "consistency_unet_k1_chained0.75": (16,),
     "flow_unet_reflow_ddpm_k1_chained0.75": (16,),
 }
@@ -335,6 +371,11 @@ LARGE_EVAL = (
     "flow_unet_reflow_warm_k1_chained0.25_candidates16",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
     "flow_unet_k1_chained0.75_stall0.08_stallcandidates16",
+    # flow at DDPM's times at ten calls and with flow_unet's one-call options, and its warm student with the shipped
+    # student's (each set before its screen)
+    "flow_unet_ddpm_times_k10",
+    "flow_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",
+    "flow_unet_reflow_warm_ddpm_times_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
 )
 
 
@@ -346,8 +387,8 @@ def nfe(setting: str) -> int:
 REFERENCE = "diffusion_ddpm100"  # what the paired tables compare every setting with
 
 # every run trains with TRAINING_SEED; the runs and settings of SEEDED repeat with each of EXTRA_SEEDS
-# (`seeded`): DDPM-100 and the one-call finalists, flow_unet's own network chained with candidates after a stall
-# and the warm-started student (with a teacher of the same seed)
+# (`seeded`): DDPM-100, the one-call finalists, flow_unet's own network chained with candidates after a stall and
+# the warm-started student (with a teacher of the same seed), and flow at DDPM's times at ten calls
 TRAINING_SEED = 1000
 EXTRA_SEEDS = (1001, 1002)
 TRAINING_SEEDS = (TRAINING_SEED, *EXTRA_SEEDS)
@@ -364,6 +405,7 @@ SEEDED = {
         "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
         "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
     ),
+    "flow_unet_ddpm_times": ("flow_unet_ddpm_times_k10",),
 }
 
 
@@ -401,12 +443,12 @@ FINAL_ONLY = tuple(
 )
 
 # the one-call finalists' other seeds on 500 episodes too, each paired with DDPM-100 of its own seed: each
-# one-call setting of SEEDED, and DDPM-100
+# one-call setting of SEEDED, DDPM-100 and flow at DDPM's times at ten calls
 SEEDED_LARGE_EVAL = tuple(
     seeded_setting(setting, seed)
     for names in SEEDED.values()
     for setting in names
-    if nfe(setting) == 1 or setting == REFERENCE
+    if nfe(setting) == 1 or setting in (REFERENCE, "flow_unet_ddpm_times_k10")
     for seed in EXTRA_SEEDS
 )
 LARGE_EVAL += SEEDED_LARGE_EVAL

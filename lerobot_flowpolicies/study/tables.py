@@ -32,6 +32,8 @@ LEARNING_CURVES = (
     "regression_unet",
     "flow_unet_k1",
     "flow_unet_k10",
+    "flow_unet_ddpm_times_k1",
+    "flow_unet_ddpm_times_k10",
     "flow_unet_reflow_k1",
     "flow_unet_reflow_ddpm_k1",
     "flow_unet_reflow_warm_k1",
@@ -42,6 +44,8 @@ LEARNING_CURVES = (
 # the report's held-out table: the settings of `CHOSEN_ON_SCREEN` but these, which details.md's alone holds
 DETAILS_ONLY_HELD_OUT = (
     "flow_unet_reflow_ddpm_k1",
+    "flow_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
     "ofp_unet_no_guidance_k1_chained0.15",
     "dmd_unet_k1_temperature0.5",
     "consistency_unet_k1_chained0.75",
@@ -58,6 +62,7 @@ SUMMARY_GIFS = (REFERENCE, "regression_unet", "flow_unet_k10", "flow_unet_reflow
 # success and average max reward against NFE: each family's settings, by NFE
 NFE_CURVES = {
     "flow_unet (Euler K)": ["flow_unet_k1", "flow_unet_k2", "flow_unet_k4", "flow_unet_k10"],
+    "flow_unet at DDPM's times (Euler K)": [f"flow_unet_ddpm_times_k{k}" for k in (1, 2, 4, 10)],
     "diffusion (DDIM K, DDPM 100)": [
         "diffusion_ddim1",
         "diffusion_ddim2",
@@ -204,11 +209,18 @@ FINALIST_CHANGES = {
     f"{CHAINED}_stall0.08_stallcandidates16": f"{CHAINED}_stall0.08",
     "flow_unet_k1_chained0.75_stall0.08_stallcandidates16": "flow_unet_k1_chained0.75",
 }
-# settings chosen on the screen (or, as the student of diffusion's pairs, set before it) -> the setting each
-# changes; both, and DDPM-100, compared on the env seeds the screen did not use
+# settings chosen on the screen (or, as the students of diffusion's pairs and of flow at DDPM's times, set before it) ->
+# the setting each changes; both, and DDPM-100, compared on the env seeds the screen did not use
 CHOSEN_ON_SCREEN = {
     "flow_unet_reflow_warm_k1_temperature0.5": "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_ddpm_k1": "flow_unet_reflow_k1",
+    "flow_unet_ddpm_times_k10": "flow_unet_k10",
+    "flow_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16": (
+        "flow_unet_k1_chained0.75_stall0.08_stallcandidates16"
+    ),
+    "flow_unet_reflow_warm_ddpm_times_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16": (
+        f"{CHAINED}_stall0.08_stallcandidates16"
+    ),
     "dmd_unet_k1_temperature0.5": "flow_unet_reflow_warm_k1_temperature0.5",
     "flow_unet_k1_chained0.75": "flow_unet_k1",
     "consistency_unet_k1_chained0.75": "consistency_unet_k1",
@@ -314,7 +326,7 @@ def plot_nfe(finals: dict[str, dict], path: Path) -> None:
     """Success (with its 68% interval) and average max reward of the final checkpoints against NFE; each
     family's points are shifted by a few percent in NFE so that the one-step points stay apart."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for i, ((label, curve), marker) in enumerate(zip(NFE_CURVES.items(), "osD^vPX", strict=True)):
+    for i, ((label, curve), marker) in enumerate(zip(NFE_CURVES.items(), "osD^vPX*", strict=True)):
         points = [(nfe(s), finals[s]) for s in curve if s in finals]
         if not points:
             continue
