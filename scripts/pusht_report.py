@@ -75,6 +75,8 @@ def main() -> None:
     ]
     finals = {}
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax in axes:  # one colour per learning curve: they outnumber the default cycle's 10
+        ax.set_prop_cycle(color=plt.get_cmap("tab20").colors)
     for setting in settings:
         runs = [json.loads(p.read_text()) for p in sorted((RESULTS / setting).glob("step_*.json"))]
         train_path = RESULTS / f"train_{runs[0]['training_run']}.json"

@@ -161,7 +161,8 @@ def test_ddpm_times_are_its_noise_levels_on_the_linear_path_weighted_as_its_epsi
     a, b = alphas_cumprod.sqrt()[:, None], (1 - alphas_cumprod).sqrt()[:, None]
     x_t, v = linear_path(eps, x1, times)
     torch.testing.assert_close(x_t, (a * x1 + b * eps) / (a + b))  # the same point as DDPM's, rescaled
-    eps_hat = x_t - times[:, None] * v_hat  # the noise a velocity estimate implies
+    x1_hat = x_t + (1 - times[:, None]) * v_hat  # the data a velocity estimate implies, then DDPM's noise from it
+    eps_hat = (a * x1 + b * eps - a * x1_hat) / b
     epsilon_loss, velocity_loss = ((eps_hat - eps) ** 2).sum(1), ((v_hat - v) ** 2).sum(1)
     torch.testing.assert_close(epsilon_loss, times**2 * velocity_loss)
     torch.testing.assert_close(weights, times**2 / (times**2).sum())

@@ -23,7 +23,8 @@ TRAININGS: dict[str, tuple[str, dict]] = {
         "flow_unet",
         {"reflow_pairs_path": "{pairs}", "pretrained_path": "{teacher}", "num_inference_steps": 1},
     ),
-    # the same from flow at DDPM's times (its times are this run's: uniform), whose one step from t = 0 it trains
+    # the same from flow at DDPM's times; the student trains at uniform times (not its teacher's), so it learns the
+    # one step from t = 0 its teacher lacks
     "flow_unet_reflow_warm_ddpm_times": (
         "flow_unet",
         {"reflow_pairs_path": "{pairs}", "pretrained_path": "{teacher}", "num_inference_steps": 1},

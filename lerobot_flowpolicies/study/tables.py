@@ -209,8 +209,8 @@ FINALIST_CHANGES = {
     f"{CHAINED}_stall0.08_stallcandidates16": f"{CHAINED}_stall0.08",
     "flow_unet_k1_chained0.75_stall0.08_stallcandidates16": "flow_unet_k1_chained0.75",
 }
-# settings chosen on the screen (or, as the students of diffusion's pairs and of flow at DDPM's times, set before it) ->
-# the setting each changes; both, and DDPM-100, compared on the env seeds the screen did not use
+# settings chosen on the screen (or, as the student of diffusion's pairs and flow at DDPM's times and its student, set
+# before it) -> the setting each changes; both, and DDPM-100, compared on the env seeds the screen did not use
 CHOSEN_ON_SCREEN = {
     "flow_unet_reflow_warm_k1_temperature0.5": "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_ddpm_k1": "flow_unet_reflow_k1",
