@@ -19,7 +19,7 @@ with safe_open(str(RECORD), "pt") as f:
     RECORDED_ON = f.metadata()
 SAME_MACHINE = (
     RECORDED_ON["cpu_model"] == cpu_model()
-    and RECORDED_ON.get("cpu_capability") == torch.backends.cpu.get_cpu_capability()
+    and RECORDED_ON["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
     and int(RECORDED_ON["torch_threads"]) == torch.get_num_threads()
 )
 
@@ -34,7 +34,7 @@ def test_a_shipped_checkpoint_gives_its_recorded_actions(checkpoint):
     )
     actions = shipped_actions(checkpoint)
     machine = (
-        f"recorded on {RECORDED_ON['cpu_model']} ({RECORDED_ON.get('cpu_capability', 'capability not recorded')}) "
+        f"recorded on {RECORDED_ON['cpu_model']} ({RECORDED_ON['cpu_capability']}) "
         f"with {RECORDED_ON['torch_threads']} torch threads, run on {cpu_model()} "
         f"({torch.backends.cpu.get_cpu_capability()}) with {torch.get_num_threads()}"
     )

@@ -23,12 +23,6 @@ TRAININGS: dict[str, tuple[str, dict]] = {
         "flow_unet",
         {"reflow_pairs_path": "{pairs}", "pretrained_path": "{teacher}", "num_inference_steps": 1},
     ),
-    # the same from flow at DDPM's times; the student trains at uniform times (not its teacher's), so it learns the
-    # one step from t = 0 its teacher lacks
-    "flow_unet_reflow_warm_ddpm_times": (
-        "flow_unet",
-        {"reflow_pairs_path": "{pairs}", "pretrained_path": "{teacher}", "num_inference_steps": 1},
-    ),
     "meanflow_unet": ("meanflow_unet", {}),
     "meanflow_unet_equal_wall": ("meanflow_unet", {}),
     # the MeanFlow paper's times: logit-normal(-0.4, 1) with data at 0, i.e. mean +0.4 here (the config's)
@@ -52,6 +46,9 @@ TRAININGS: dict[str, tuple[str, dict]] = {
         },
     ),
 }
+# the warm reflow recipe from flow at DDPM's times (`REFLOW_TEACHERS`); the student trains at uniform times (not its
+# teacher's), so it learns the one step from t = 0 its teacher lacks
+TRAININGS["flow_unet_reflow_warm_ddpm_times"] = TRAININGS["flow_unet_reflow_warm"]
 # the same with LeRobot's diffusion (DDPM-100's checkpoint) as its teacher, its noise prediction read as a velocity
 TRAININGS["consistency_unet_ddpm"] = (
     "consistency_unet",
