@@ -46,6 +46,7 @@ DETAILS_ONLY_HELD_OUT = (
     "flow_unet_reflow_ddpm_k1",
     "flow_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
+    "flow_unet_reflow_warm_k1_temperature0.5",
     "ofp_unet_no_guidance_k1_chained0.15",
     "dmd_unet_k1_temperature0.5",
     "consistency_unet_k1_chained0.75",
