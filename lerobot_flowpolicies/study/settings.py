@@ -386,7 +386,8 @@ REFERENCE = "diffusion_ddpm100"  # what the paired tables compare every setting 
 
 # every run trains with TRAINING_SEED; the runs and settings of SEEDED repeat with each of EXTRA_SEEDS
 # (`seeded`): DDPM-100, the one-call finalists, flow_unet's own network chained with candidates after a stall and
-# the warm-started student (with a teacher of the same seed), and flow at DDPM's times at ten calls
+# the warm-started student (with a teacher of the same seed), flow at DDPM's times at ten calls and its warm student
+# with the shipped student's options
 TRAINING_SEED = 1000
 EXTRA_SEEDS = (1001, 1002)
 TRAINING_SEEDS = (TRAINING_SEED, *EXTRA_SEEDS)
@@ -404,6 +405,9 @@ SEEDED = {
         "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
     ),
     "flow_unet_ddpm_times": ("flow_unet_ddpm_times_k10",),
+    "flow_unet_reflow_warm_ddpm_times": (
+        "flow_unet_reflow_warm_ddpm_times_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
+    ),
 }
 
 
