@@ -263,6 +263,29 @@ def test_a_teacher_whose_results_all_exist_is_trained_only_up_to_the_checkpoint_
     assert pusht_study.saved_step("run") == 200
 
 
+def test_a_run_built_on_other_study_runs_names_their_final_checkpoints_and_has_them_trained_first(pusht_study):
+    """consistency_unet_ddpm_times: teacher flow_unet_ddpm_times (20,000 steps), first weights its warm student
+    (5,000 steps, itself from that teacher's 15,000): on a machine without them, the teacher is trained to its end,
+    then the student, then the run; where both exist, the run alone."""
+    flags = pusht_study.trainer_command("consistency_unet_ddpm_times", 2_000, 20_000)
+    teacher = pusht_study.checkpoint("flow_unet_ddpm_times", 20_000)
+    student = pusht_study.checkpoint("flow_unet_reflow_warm_ddpm_times", 5_000)
+    assert {f"--policy.teacher_path={teacher}", f"--policy.student_init_path={student}", "--steps=2000"} <= set(flags)
+    calls = []
+    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
+    pusht_study.run(["consistency_unet_ddpm_times"], 20_000, {"rows": []})
+    assert calls == [
+        ("flow_unet_ddpm_times", 20_000, 20_000),
+        ("flow_unet_reflow_warm_ddpm_times", 5_000, 5_000),
+        ("consistency_unet_ddpm_times", 2_000, None),
+    ]
+    teacher.mkdir(parents=True)
+    student.mkdir(parents=True)
+    calls.clear()
+    pusht_study.run(["consistency_unet_ddpm_times"], 20_000, {"rows": []})
+    assert calls == [("consistency_unet_ddpm_times", 2_000, None)]
+
+
 def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where_the_studys_own_is_gone(pusht_study):
     shipped = pusht_study.repo / "report/checkpoints/flow_unet"  # flow_unet, seed 1000, its final step 20,000
     assert pusht_study.trained_checkpoint("flow_unet", 20_000) == shipped
@@ -498,6 +521,13 @@ def test_a_distilled_run_counts_the_training_of_the_runs_it_builds_on(tmp_path):
     assert inherited(tmp_path, "flow_unet_reflow_warm") == {"steps": 15_000, "wall_s": 45.0}
     assert inherited(tmp_path, "ofp_unet") == {"steps": 20_000, "wall_s": 65.0}
     assert inherited(tmp_path, "consistency_unet_ddpm") == {"steps": 40_000, "wall_s": 135.0}
+    # the same chain of the study's own runs, named as "{<run>}"
+    ddpm_times_warm_start = {"run": "flow_unet_ddpm_times", "steps": 15_000, "wall_s": 40.0}
+    (tmp_path / "train_flow_unet_ddpm_times.json").write_text(json.dumps({"steps_done": 20_000, "wall_s": 55.0}))
+    (tmp_path / "train_flow_unet_reflow_warm_ddpm_times.json").write_text(
+        json.dumps({"steps_done": 5_000, "wall_s": 15.0, "warm_start": ddpm_times_warm_start})
+    )
+    assert inherited(tmp_path, "consistency_unet_ddpm_times") == {"steps": 25_000, "wall_s": 70.0}
 
 
 def test_the_benchmark_times_the_chunks_drawn_right_after_a_stall_with_all_their_candidates():

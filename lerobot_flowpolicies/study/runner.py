@@ -45,6 +45,7 @@ from lerobot_flowpolicies.study.settings import (
     policy_flags,
     reflow_source,
     run_steps,
+    study_inputs,
     training_seed,
 )
 from lerobot_flowpolicies.study.train import parse_train_log
@@ -261,10 +262,10 @@ class Study:
             ]
         shutil.rmtree(out, ignore_errors=True)
         (self.work / f"{run}.log").unlink(missing_ok=True)  # the log of the run this one replaces
-        fill = {}
+        fill = {name: self.trained_checkpoint(name, run_steps(name, budget, {})) for name in study_inputs(run)}
         if uses_reflow_pairs(run):
             teacher, step = reflow_source(run, budget)
-            fill = {"pairs": self.reflow_pairs(teacher, step), "teacher": self.trained_checkpoint(teacher, step)}
+            fill |= {"pairs": self.reflow_pairs(teacher, step), "teacher": self.trained_checkpoint(teacher, step)}
             if not fill["pairs"].exists():
                 self.draw_reflow_pairs(run, teacher, step)
         policy_type, overrides = TRAININGS[run]
@@ -404,23 +405,33 @@ class Study:
     def run(self, runs: list[str], budget: int, benchmark: dict) -> None:
         """Train and evaluate `runs` in order, with `budget` steps each (`settings.run_steps`, from `benchmark`'s
         step times for equal-wall-time runs); a reflow run whose teacher's checkpoint is missing gets its teacher
-        trained first."""
+        trained first, and so does a run whose final checkpoint another run's config names (`study_inputs`)."""
         runs = list(runs)
         steps = {run: run_steps(run, budget, benchmark) for run in runs}
         teachers: dict[str, int] = {}  # teacher run -> the latest step of it a student needs
+
+        def train_first(teacher: str, step: int, run: str) -> None:
+            teachers[teacher] = max(step, teachers.get(teacher, 0))
+            if teacher in runs and runs.index(teacher) > runs.index(run):
+                runs.remove(teacher)
+            if teacher not in runs:
+                runs.insert(runs.index(run), teacher)
+                steps[teacher] = run_steps(teacher, budget, benchmark)
+
+        for run in list(runs):
+            for source in study_inputs(run):
+                final = run_steps(source, budget, benchmark)
+                if self.needs_training(run, steps[run]) and not self.trained_checkpoint(source, final).is_dir():
+                    train_first(source, final, run)
         for run in [run for run in runs if uses_reflow_pairs(run)]:
             teacher, step = reflow_source(run, budget)
             if (
-                self.needs_training(run, steps[run])
+                (self.needs_training(run, steps[run]) or run in teachers)
                 and self.saved_step(run) == 0
                 and not self.reflow_pairs(teacher, step).exists()
                 and not self.trained_checkpoint(teacher, step).is_dir()
             ):
-                teachers[teacher] = max(step, teachers.get(teacher, 0))
-                if teacher not in runs or runs.index(teacher) > runs.index(run):
-                    runs = [r for r in runs if r != teacher]
-                    runs.insert(runs.index(run), teacher)
-                    steps[teacher] = run_steps(teacher, budget, benchmark)
+                train_first(teacher, step, run)
         for run in runs:
             if self.results_missing(run, steps[run]) or run in teachers:
                 self.train_and_evaluate(run, steps[run], budget, teacher_step=teachers.get(run))

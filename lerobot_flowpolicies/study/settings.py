@@ -4,7 +4,8 @@ and the figures. Overrides are policy-config fields; `policy_flags` turns them i
 from pathlib import Path
 
 # training run -> (policy type, config overrides); "{pairs}" is the reflow pairs table drawn from a checkpoint
-# of the flow_unet run or of the run `REFLOW_TEACHERS` names (`reflow_source`), "{teacher}" that checkpoint
+# of the flow_unet run or of the run `REFLOW_TEACHERS` names (`reflow_source`), "{teacher}" that checkpoint, and
+# "{<run>}" the final checkpoint of another study run (`study_inputs`)
 TRAININGS: dict[str, tuple[str, dict]] = {
     "diffusion": ("diffusion", {}),
     "regression_unet": ("regression_unet", {}),
@@ -49,6 +50,13 @@ TRAININGS: dict[str, tuple[str, dict]] = {
 # the warm reflow recipe from flow at DDPM's times (`REFLOW_TEACHERS`); the student trains at uniform times (not its
 # teacher's), so it learns the one step from t = 0 its teacher lacks
 TRAININGS["flow_unet_reflow_warm_ddpm_times"] = TRAININGS["flow_unet_reflow_warm"]
+# consistency distillation from the student of flow at DDPM's times, with that flow as its teacher: the recipe of
+# consistency_unet on the pair whose ten-call teacher has the fewest far-off failures and whose student the most
+# one-call successes
+TRAININGS["consistency_unet_ddpm_times"] = (
+    "consistency_unet",
+    {"teacher_path": "{flow_unet_ddpm_times}", "student_init_path": "{flow_unet_reflow_warm_ddpm_times}"},
+)
 # the same with LeRobot's diffusion (DDPM-100's checkpoint) as its teacher, its noise prediction read as a velocity
 TRAININGS["consistency_unet_ddpm"] = (
     "consistency_unet",
@@ -114,6 +122,7 @@ OWN_STEPS: dict[str, int] = {
         "consistency_unet",
         "consistency_unet_mse",
         "consistency_unet_ddpm",
+        "consistency_unet_ddpm_times",
         *OFP_RUNS,
     )
 }
@@ -251,6 +260,15 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         f"consistency_unet_ddpm_k1_chained{t}": ("consistency_unet_ddpm", {"num_inference_steps": 1, "chain_time": t})
         for t in (0.5, 0.75)
     },
+    # the consistency student from flow at DDPM's times: one and two jumps, and chained at consistency_unet's t0
+    # without and with candidates after a stall
+    **{
+        f"consistency_unet_ddpm_times_k{k}": ("consistency_unet_ddpm_times", {"num_inference_steps": k}) for k in (1, 2)
+    },
+    "consistency_unet_ddpm_times_k1_chained0.75": (
+        "consistency_unet_ddpm_times",
+        {"num_inference_steps": 1, "chain_time": 0.75},
+    ),
     # the consistency student with the squared error on its flow-matching rows
     **{f"consistency_unet_mse_k{k}": ("consistency_unet_mse", {"num_inference_steps": k}) for k in (1, 2)},
     **{
@@ -305,6 +323,7 @@ STALL_CANDIDATES = {  # chained setting -> M
     "flow_unet_k1_chained0.75": (1, 16),
     **{f"flow_unet_ddpm_times_k1_chained{t}": (16,) for t in (0.5, 0.75, 0.9)},
     "consistency_unet_k1_chained0.75": (16,),
+    "consistency_unet_ddpm_times_k1_chained0.75": (16,),
     "flow_unet_reflow_ddpm_k1_chained0.75": (16,),
 }
 SETTINGS.update(
@@ -374,6 +393,8 @@ LARGE_EVAL = (
     "flow_unet_ddpm_times_k10",
     "flow_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",
     "flow_unet_reflow_warm_ddpm_times_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
+    # the consistency student from flow at DDPM's times at consistency_unet's one-call setting (set before its screen)
+    "consistency_unet_ddpm_times_k1_chained0.75",
 )
 
 
@@ -516,11 +537,17 @@ def checkpoint(work_dir: Path, run: str, step: int) -> Path:
 SHIPPED_CHECKPOINTS = "report/checkpoints/"  # the exporter's folder: report/checkpoints/<run>
 
 
+def study_inputs(run: str) -> tuple[str, ...]:
+    """The study runs whose final checkpoints `run`'s config names as "{<run>}" (a teacher, first weights)."""
+    values = [v for v in TRAININGS[run][1].values() if isinstance(v, str)]
+    return tuple(v[1:-1] for v in values if v.startswith("{") and v.endswith("}") and v[1:-1] in TRAININGS)
+
+
 def builds_on(run: str) -> tuple[str, ...]:
-    """The runs whose shipped checkpoints `run`'s config names (a teacher, a generator's first weights): their
-    training is part of its cost."""
+    """The runs whose checkpoints `run`'s config names (a teacher, a generator's first weights), shipped or the
+    study's own (`study_inputs`): their training is part of its cost."""
     paths = [v for v in TRAININGS[run][1].values() if isinstance(v, str) and v.startswith(SHIPPED_CHECKPOINTS)]
-    return tuple(path.removeprefix(SHIPPED_CHECKPOINTS) for path in paths)
+    return tuple(path.removeprefix(SHIPPED_CHECKPOINTS) for path in paths) + study_inputs(run)
 
 
 def warm_started(run: str) -> bool:
