@@ -15,7 +15,9 @@ Reflow draws its fixed pairs (`lerobot-flowpolicies-reflow-pairs`, timed as part
 checkpoint of its teacher run, flow_unet or diffusion, of its seed (`settings.reflow_source`; the shipped copy
 of that run's final checkpoint serves where the study's own is gone): where neither pairs nor checkpoint exist,
 that run is trained first. A warm-started reflow run also starts from that checkpoint's weights and trains for
-the rest of the budget; the teacher's training up to that checkpoint is recorded with it.
+the rest of the budget; the teacher's training up to that checkpoint is recorded with it. A run whose config
+names another run's final checkpoint ("{<run>}": a distillation's teacher or first weights) has that run trained
+first where its checkpoint is missing.
 """
 
 import json
