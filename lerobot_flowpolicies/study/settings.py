@@ -393,8 +393,11 @@ LARGE_EVAL = (
     "flow_unet_ddpm_times_k10",
     "flow_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",
     "flow_unet_reflow_warm_ddpm_times_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
-    # the consistency student from flow at DDPM's times at consistency_unet's one-call setting (set before its screen)
+    # the consistency student from flow at DDPM's times at consistency_unet's one-call setting (set before its screen),
+    # with candidates after a stall (its screen's best), and consistency_unet's student with the same, its teacher aside
     "consistency_unet_ddpm_times_k1_chained0.75",
+    "consistency_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",
+    "consistency_unet_k1_chained0.75_stall0.08_stallcandidates16",
 )
 
 
