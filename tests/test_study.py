@@ -271,6 +271,13 @@ def test_a_run_built_on_other_study_runs_names_their_final_checkpoints_and_has_t
     teacher = pusht_study.checkpoint("flow_unet_ddpm_times", 20_000)
     student = pusht_study.checkpoint("flow_unet_reflow_warm_ddpm_times", 5_000)
     assert {f"--policy.teacher_path={teacher}", f"--policy.student_init_path={student}", "--steps=2000"} <= set(flags)
+    seeded = pusht_study.trainer_command("consistency_unet_ddpm_times_seed1001", 2_000, 20_000)  # runs of its seed
+    assert {
+        f"--policy.teacher_path={pusht_study.checkpoint('flow_unet_ddpm_times_seed1001', 20_000)}",
+        f"--policy.student_init_path={pusht_study.checkpoint('flow_unet_reflow_warm_ddpm_times_seed1001', 5_000)}",
+        "--seed=1001",
+    } <= set(seeded)
+    assert run_steps("consistency_unet_ddpm_times_seed1001", 20_000, {"rows": []}) == 2_000
     calls = []
     pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
     pusht_study.run(["consistency_unet_ddpm_times"], 20_000, {"rows": []})

@@ -264,7 +264,10 @@ class Study:
             ]
         shutil.rmtree(out, ignore_errors=True)
         (self.work / f"{run}.log").unlink(missing_ok=True)  # the log of the run this one replaces
-        fill = {name: self.trained_checkpoint(name, run_steps(name, budget, {})) for name in study_inputs(run)}
+        fill = {
+            name: self.trained_checkpoint(source, run_steps(source, budget, {}))
+            for name, source in study_inputs(run).items()
+        }
         if uses_reflow_pairs(run):
             teacher, step = reflow_source(run, budget)
             fill |= {"pairs": self.reflow_pairs(teacher, step), "teacher": self.trained_checkpoint(teacher, step)}
@@ -421,7 +424,7 @@ class Study:
                 steps[teacher] = run_steps(teacher, budget, benchmark)
 
         for run in list(runs):
-            for source in study_inputs(run):
+            for source in study_inputs(run).values():
                 final = run_steps(source, budget, benchmark)
                 if self.needs_training(run, steps[run]) and not self.trained_checkpoint(source, final).is_dir():
                     train_first(source, final, run)

@@ -5,7 +5,7 @@ from pathlib import Path
 
 # training run -> (policy type, config overrides); "{pairs}" is the reflow pairs table drawn from a checkpoint
 # of the flow_unet run or of the run `REFLOW_TEACHERS` names (`reflow_source`), "{teacher}" that checkpoint, and
-# "{<run>}" the final checkpoint of another study run (`study_inputs`)
+# "{<run>}" the final checkpoint of another study run, of its training seed (`study_inputs`)
 TRAININGS: dict[str, tuple[str, dict]] = {
     "diffusion": ("diffusion", {}),
     "regression_unet": ("regression_unet", {}),
@@ -410,8 +410,8 @@ REFERENCE = "diffusion_ddpm100"  # what the paired tables compare every setting 
 
 # every run trains with TRAINING_SEED; the runs and settings of SEEDED repeat with each of EXTRA_SEEDS
 # (`seeded`): DDPM-100, the one-call finalists, flow_unet's own network chained with candidates after a stall and
-# the warm-started student (with a teacher of the same seed), flow at DDPM's times at ten calls and its warm student
-# with the shipped student's options
+# the warm-started student (with a teacher of the same seed), flow at DDPM's times at ten calls, its warm student
+# with the shipped student's options and the consistency student of both at its screen's best one-call setting
 TRAINING_SEED = 1000
 EXTRA_SEEDS = (1001, 1002)
 TRAINING_SEEDS = (TRAINING_SEED, *EXTRA_SEEDS)
@@ -432,6 +432,7 @@ SEEDED = {
     "flow_unet_reflow_warm_ddpm_times": (
         "flow_unet_reflow_warm_ddpm_times_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
     ),
+    "consistency_unet_ddpm_times": ("consistency_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",),
 }
 
 
@@ -540,17 +541,18 @@ def checkpoint(work_dir: Path, run: str, step: int) -> Path:
 SHIPPED_CHECKPOINTS = "report/checkpoints/"  # the exporter's folder: report/checkpoints/<run>
 
 
-def study_inputs(run: str) -> tuple[str, ...]:
-    """The study runs whose final checkpoints `run`'s config names as "{<run>}" (a teacher, first weights)."""
-    values = [v for v in TRAININGS[run][1].values() if isinstance(v, str)]
-    return tuple(v[1:-1] for v in values if v.startswith("{") and v.endswith("}") and v[1:-1] in TRAININGS)
+def study_inputs(run: str) -> dict[str, str]:
+    """ "{<name>}" in `run`'s config (a teacher, first weights) -> the study run whose final checkpoint fills it:
+    the run `name` trained with `run`'s seed."""
+    values = [v[1:-1] for v in TRAININGS[run][1].values() if isinstance(v, str) and v.startswith("{")]
+    return {name: seeded(name, training_seed(run)) for name in values if name in TRAININGS}
 
 
 def builds_on(run: str) -> tuple[str, ...]:
     """The runs whose checkpoints `run`'s config names (a teacher, a generator's first weights), shipped or the
     study's own (`study_inputs`): their training is part of its cost."""
     paths = [v for v in TRAININGS[run][1].values() if isinstance(v, str) and v.startswith(SHIPPED_CHECKPOINTS)]
-    return tuple(path.removeprefix(SHIPPED_CHECKPOINTS) for path in paths) + study_inputs(run)
+    return tuple(path.removeprefix(SHIPPED_CHECKPOINTS) for path in paths) + tuple(study_inputs(run).values())
 
 
 def warm_started(run: str) -> bool:
@@ -562,8 +564,8 @@ def run_steps(run: str, budget: int, benchmark: dict) -> int:
     """The training steps of `run`: the budget; for a warm-started run what its teacher left of it; for an
     `OWN_STEPS` run its own; for an `EQUAL_WALL` run the budget scaled by the benchmark's
     (report/results/benchmark_cpu.json) train step times, to the nearest 100."""
-    if run in OWN_STEPS:
-        return OWN_STEPS[run]
+    if base_run(run) in OWN_STEPS:
+        return OWN_STEPS[base_run(run)]
     if warm_started(run):
         return budget - reflow_source(run, budget)[1]
     if run not in EQUAL_WALL:
