@@ -462,7 +462,12 @@ def test_the_far_off_overlap_table_counts_env_seeds_far_off_with_both_against_in
 
 def test_the_seed_table_gives_each_seeds_final_100_episode_result_and_their_spread():
     def result(wins: int, n: int = 100) -> dict:
-        return {"n_episodes": n, "successes": [True] * wins + [False] * (n - wins), "avg_max_reward": 0.9}
+        return {
+            "n_episodes": n,
+            "successes": [True] * wins + [False] * (n - wins),
+            "max_rewards": [1.0] * wins + [0.8] * (n - wins),
+            "avg_max_reward": 0.9,
+        }
 
     finals = {
         "diffusion_ddpm100": result(40),
@@ -470,17 +475,26 @@ def test_the_seed_table_gives_each_seeds_final_100_episode_result_and_their_spre
         "diffusion_seed1002_ddpm100": result(30, n=50),  # its run's 50-episode point: not final yet
         "flow_unet_k10": result(60),
     }
-    finals["flow_unet_seed1001_k10"] = finals["diffusion_seed1001_ddpm100"] | {"successes": [False] * 40 + [True] * 60}
+    finals["flow_unet_seed1001_k10"] = result(60) | {
+        "successes": [False] * 40 + [True] * 60,
+        "max_rewards": [0.8] * 40 + [1.0] * 60,
+    }
     rows = seed_table(finals)
-    assert rows[2] == "| diffusion_ddpm100 | 40, 0.900 | 50, 0.900 |  | 2 | 45.0 ± 7.1 |  |  |"
+    assert rows[2] == "| diffusion_ddpm100 | 40, 0.900 | 50, 0.900 |  | 2 | 45.0 ± 7.1 |  |  |  |"
     # paired with DDPM-100 of its seed: 20/0 and 50/40 episodes only one of the two succeeds on; 70 against 40
-    # (seed 1002: "–", neither has its final result)
-    assert rows[3] == "| flow_unet_k10 | 60, 0.900 | 60, 0.900 |  | 2 | 60.0 ± 0.0 | 20/0, 50/40, – | 0.005 |"
+    # (seed 1002: "–", neither has its final result); max reward +0.2 on 70 of the 200 episodes, -0.2 on 40:
+    # mean 0.030, sd 0.1456, half-width t(0.975, 199) = 1.972 x 0.1456 / sqrt(200) = 0.020
+    assert rows[3] == (
+        "| flow_unet_k10 | 60, 0.900 | 60, 0.900 |  | 2 | 60.0 ± 0.0 | 20/0, 50/40, – | 0.005 "
+        "| +0.030 (+0.010 to +0.050) |"
+    )
     # the same table on another number of episodes takes those results alone, 400 (the held out) to 0.1 point
-    assert seed_table(finals, n_episodes=50)[2] == "| diffusion_ddpm100 |  |  | 60, 0.900 | 1 |  |  |  |"
+    assert seed_table(finals, n_episodes=50)[2] == "| diffusion_ddpm100 |  |  | 60, 0.900 | 1 |  |  |  |  |"
     held_out = {"diffusion_seed1001_ddpm100": result(215, n=400), "flow_unet_seed1001_k10": result(216, n=400)}
-    assert seed_table(held_out, n_episodes=400)[2] == "| diffusion_ddpm100 |  | 53.8, 0.900 |  | 1 |  |  |  |"
-    assert seed_table(held_out, n_episodes=400)[3] == "| flow_unet_k10 |  | 54.0, 0.900 |  | 1 |  | –, 1/0, – | 1.000 |"
+    assert seed_table(held_out, n_episodes=400)[2] == "| diffusion_ddpm100 |  | 53.8, 0.900 |  | 1 |  |  |  |  |"
+    assert seed_table(held_out, n_episodes=400)[3] == (
+        "| flow_unet_k10 |  | 54.0, 0.900 |  | 1 |  | –, 1/0, – | 1.000 | +0.000 (-0.000 to +0.001) |"
+    )
 
 
 def test_the_exporter_refuses_a_checkpoint_whose_losses_differ_and_names_both_machines(tmp_path):

@@ -10,7 +10,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-from scipy.stats import beta, binomtest
+from scipy.stats import beta, binomtest, t
 
 from lerobot_flowpolicies.study.settings import (
     EXTRA_SEEDS,
@@ -127,6 +127,19 @@ def sign_test_p(only: int, only_ref: int) -> str:
     """The two-sided exact sign test's p on the episodes only one of two settings succeeds on, as a table cell."""
     p = binomtest(only, only + only_ref).pvalue if only + only_ref else 1.0
     return "<0.001" if p < 0.001 else f"{p:.3f}"
+
+
+def reward_difference(pairs: list[tuple[dict, dict]]) -> str:
+    """The mean of each episode's max reward minus its reference's on the env seeds both ran, pooled over the
+    (result, reference) `pairs`, with the paired t 95% interval: a table cell."""
+    differences = [
+        a - b
+        for result, reference in pairs
+        for a, b in zip(result["max_rewards"], reference["max_rewards"], strict=False)
+    ]
+    mean = statistics.fmean(differences)
+    half = t.ppf(0.975, len(differences) - 1) * statistics.stdev(differences) / len(differences) ** 0.5
+    return f"{mean:+.3f} ({mean - half:+.3f} to {mean + half:+.3f})"
 
 
 def sign_test_cells(result: dict, reference: dict) -> str:
@@ -286,14 +299,15 @@ def seed_table(finals: dict[str, dict], n_episodes: int = 100) -> list[str]:
     """Each repeated setting's final `n_episodes`-episode success and average max reward for each training seed
     (a seed without that result is left empty), the mean and standard deviation of the success rate over the
     seeds that have it, and its pairing with DDPM-100 of the same seed: the episodes only one of the two
-    succeeds on, per seed ("–" where either lacks the result), and the sign test on their sums over the seeds."""
+    succeeds on, per seed ("–" where either lacks the result), the sign test on their sums over the seeds, and
+    the difference in max reward over the seeds' episodes (`reward_difference`)."""
     digits = 0 if n_episodes <= 100 else 1  # 400 episodes move a rate by 0.25 points
     rows = [
         "| setting | "
         + " | ".join(f"seed {seed}: success %, avg max reward" for seed in TRAINING_SEEDS)
         + f" | seeds | success % over seeds (mean ± sd) | only this one / only {REFERENCE} of its seed "
-        "| sign test p, summed over seeds |",
-        "|---|" + "---:|" * (len(TRAINING_SEEDS) + 4),
+        "| sign test p, summed over seeds | max reward minus its, over seeds (95% interval) |",
+        "|---|" + "---:|" * (len(TRAINING_SEEDS) + 5),
     ]
 
     def final(setting: str, seed: int) -> dict | None:
@@ -315,11 +329,14 @@ def seed_table(finals: dict[str, dict], n_episodes: int = 100) -> list[str]:
             for r, ref in zip(results, references, strict=True)
         ]
         paired = [c for c in counts if c is not None]
-        pairs, pooled = "", ""
+        pairs, pooled, reward = "", "", ""
         if setting != REFERENCE and paired:
             pairs = ", ".join("–" if c is None else f"{c[0]}/{c[1]}" for c in counts)
             pooled = sign_test_p(sum(a for a, _ in paired), sum(b for _, b in paired))
-        rows.append(f"| {setting} | {' | '.join(cells)} | {len(ran)} | {spread} | {pairs} | {pooled} |")
+            reward = reward_difference(
+                [(r, ref) for r, ref in zip(results, references, strict=True) if r is not None and ref is not None]
+            )
+        rows.append(f"| {setting} | {' | '.join(cells)} | {len(ran)} | {spread} | {pairs} | {pooled} | {reward} |")
     return rows
 
 
