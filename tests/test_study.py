@@ -177,7 +177,12 @@ def test_a_warm_started_reflow_run_fine_tunes_its_teachers_checkpoint_for_the_re
     assert run_steps("flow_unet_reflow_warm", 20_000, {"rows": []}) == 5_000
     assert run_steps("flow_unet_reflow", 20_000, {"rows": []}) == 20_000
     pusht_study.reflow_pairs("flow_unet", 15_000).touch()  # drawn already: the command is built without drawing
+    segments = [{"to_step": step, "wall_s": 10.0} for step in (5_000, 10_000, 15_000, 20_000)]
+    write_result(pusht_study.results / "train_flow_unet.json", {"segments": segments})
     flags = pusht_study.trainer_command("flow_unet_reflow_warm", 5_000, 20_000)
+    # the pairs' cost is the run's that drew them; the teacher's 15,000 steps are this one's too
+    recorded = json.loads((pusht_study.results / "train_flow_unet_reflow_warm.json").read_text())
+    assert recorded["warm_start"] == {"run": "flow_unet", "steps": 15_000, "wall_s": 30.0}
     teacher = pusht_study.work / "flow_unet/checkpoints/015000/pretrained_model"
     assert f"--policy.pretrained_path={teacher}" in flags
     assert f"--policy.reflow_pairs_path={pusht_study.work / 'reflow_pairs_flow_unet_015000.safetensors'}" in flags
@@ -216,6 +221,7 @@ def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_s
     assert {"diffusion_seed1001_ddpm100", "flow_unet_seed1002_k1_chained0.75"} <= set(LARGE_EVAL)
     assert "flow_unet_seed1001_k10" not in LARGE_EVAL
     pusht_study.reflow_pairs("flow_unet_seed1002", 15_000).touch()
+    write_result(pusht_study.results / "train_flow_unet_seed1002.json", {"segments": []})
     flags = pusht_study.trainer_command("flow_unet_reflow_warm_seed1002", 5_000, 20_000)
     teacher = pusht_study.work / "flow_unet_seed1002/checkpoints/015000/pretrained_model"
     assert {"--seed=1002", f"--policy.pretrained_path={teacher}"} <= set(flags)
@@ -278,6 +284,11 @@ def test_a_run_built_on_other_study_runs_names_their_final_checkpoints_and_has_t
         "--seed=1001",
     } <= set(seeded)
     assert run_steps("consistency_unet_ddpm_times_seed1001", 20_000, {"rows": []}) == 2_000
+    within_budget = pusht_study.trainer_command("consistency_unet_ddpm_times_equal_budget", 2_000, 20_000)
+    assert {
+        f"--policy.teacher_path={pusht_study.checkpoint('flow_unet_ddpm_times', 15_000)}",
+        f"--policy.student_init_path={pusht_study.checkpoint('flow_unet_reflow_warm_ddpm_times_steps3000', 3_000)}",
+    } <= set(within_budget)
     calls = []
     pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
     pusht_study.run(["consistency_unet_ddpm_times"], 20_000, {"rows": []})
@@ -542,13 +553,24 @@ def test_a_distilled_run_counts_the_training_of_the_runs_it_builds_on(tmp_path):
     assert inherited(tmp_path, "flow_unet_reflow_warm") == {"steps": 15_000, "wall_s": 45.0}
     assert inherited(tmp_path, "ofp_unet") == {"steps": 20_000, "wall_s": 65.0}
     assert inherited(tmp_path, "consistency_unet_ddpm") == {"steps": 40_000, "wall_s": 135.0}
-    # the same chain of the study's own runs, named as "{<run>}"
+    # the same chain of the study's own runs, named as "{<run>}"; "{<run>@<step>}" counts that run up to that step
     ddpm_times_warm_start = {"run": "flow_unet_ddpm_times", "steps": 15_000, "wall_s": 40.0}
-    (tmp_path / "train_flow_unet_ddpm_times.json").write_text(json.dumps({"steps_done": 20_000, "wall_s": 55.0}))
+    segments = [
+        {"to_step": 10_000, "wall_s": 25.0},
+        {"to_step": 15_000, "wall_s": 15.0},
+        {"to_step": 20_000, "wall_s": 15.0},
+    ]
+    (tmp_path / "train_flow_unet_ddpm_times.json").write_text(
+        json.dumps({"steps_done": 20_000, "wall_s": 55.0, "segments": segments})
+    )
     (tmp_path / "train_flow_unet_reflow_warm_ddpm_times.json").write_text(
         json.dumps({"steps_done": 5_000, "wall_s": 15.0, "warm_start": ddpm_times_warm_start})
     )
     assert inherited(tmp_path, "consistency_unet_ddpm_times") == {"steps": 25_000, "wall_s": 70.0}
+    (tmp_path / "train_flow_unet_reflow_warm_ddpm_times_steps3000.json").write_text(
+        json.dumps({"steps_done": 3_000, "wall_s": 9.0, "warm_start": ddpm_times_warm_start})
+    )
+    assert inherited(tmp_path, "consistency_unet_ddpm_times_equal_budget") == {"steps": 18_000, "wall_s": 49.0}
 
 
 def test_the_benchmark_times_the_chunks_drawn_right_after_a_stall_with_all_their_candidates():

@@ -16,8 +16,8 @@ checkpoint of its teacher run, flow_unet or diffusion, of its seed (`settings.re
 of that run's final checkpoint serves where the study's own is gone): where neither pairs nor checkpoint exist,
 that run is trained first. A warm-started reflow run also starts from that checkpoint's weights and trains for
 the rest of the budget; the teacher's training up to that checkpoint is recorded with it. A run whose config
-names another run's final checkpoint ("{<run>}": a distillation's teacher or first weights) has that run trained
-first where its checkpoint is missing.
+names another run's checkpoint ("{<run>}" its final one, "{<run>@<step>}" that step's: a distillation's teacher
+or first weights) has that run trained first where the checkpoint is missing.
 """
 
 import json
@@ -265,14 +265,17 @@ class Study:
         shutil.rmtree(out, ignore_errors=True)
         (self.work / f"{run}.log").unlink(missing_ok=True)  # the log of the run this one replaces
         fill = {
-            name: self.trained_checkpoint(source, run_steps(source, budget, {}))
-            for name, source in study_inputs(run).items()
+            name: self.trained_checkpoint(source, step or run_steps(source, budget, {}))
+            for name, (source, step) in study_inputs(run).items()
         }
         if uses_reflow_pairs(run):
             teacher, step = reflow_source(run, budget)
             fill |= {"pairs": self.reflow_pairs(teacher, step), "teacher": self.trained_checkpoint(teacher, step)}
+            info_path = self.results / f"train_{run}.json"
             if not fill["pairs"].exists():
                 self.draw_reflow_pairs(run, teacher, step)
+            elif settings.warm_started(run) and not info_path.exists():  # pairs drawn for another run, costed there
+                write_result(info_path, {"run": run, "segments": [], "warm_start": self.teacher_cost(teacher, step)})
         policy_type, overrides = TRAININGS[run]
         return [
             *trainer,
@@ -410,7 +413,7 @@ class Study:
     def run(self, runs: list[str], budget: int, benchmark: dict) -> None:
         """Train and evaluate `runs` in order, with `budget` steps each (`settings.run_steps`, from `benchmark`'s
         step times for equal-wall-time runs); a reflow run whose teacher's checkpoint is missing gets its teacher
-        trained first, and so does a run whose final checkpoint another run's config names (`study_inputs`)."""
+        trained first, and so does a run whose checkpoint another run's config names (`study_inputs`)."""
         runs = list(runs)
         steps = {run: run_steps(run, budget, benchmark) for run in runs}
         teachers: dict[str, int] = {}  # teacher run -> the latest step of it a student needs
@@ -424,10 +427,10 @@ class Study:
                 steps[teacher] = run_steps(teacher, budget, benchmark)
 
         for run in list(runs):
-            for source in study_inputs(run).values():
-                final = run_steps(source, budget, benchmark)
-                if self.needs_training(run, steps[run]) and not self.trained_checkpoint(source, final).is_dir():
-                    train_first(source, final, run)
+            for source, step in study_inputs(run).values():
+                step = step or run_steps(source, budget, benchmark)
+                if self.needs_training(run, steps[run]) and not self.trained_checkpoint(source, step).is_dir():
+                    train_first(source, step, run)
         for run in [run for run in runs if uses_reflow_pairs(run)]:
             teacher, step = reflow_source(run, budget)
             if (

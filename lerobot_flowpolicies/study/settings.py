@@ -5,7 +5,8 @@ from pathlib import Path
 
 # training run -> (policy type, config overrides); "{pairs}" is the reflow pairs table drawn from a checkpoint
 # of the flow_unet run or of the run `REFLOW_TEACHERS` names (`reflow_source`), "{teacher}" that checkpoint, and
-# "{<run>}" the final checkpoint of another study run, of its training seed (`study_inputs`)
+# "{<run>}" the final checkpoint of another study run of its training seed, "{<run>@<step>}" its checkpoint at that
+# step (`study_inputs`)
 TRAININGS: dict[str, tuple[str, dict]] = {
     "diffusion": ("diffusion", {}),
     "regression_unet": ("regression_unet", {}),
@@ -57,6 +58,16 @@ TRAININGS["consistency_unet_ddpm_times"] = (
     "consistency_unet",
     {"teacher_path": "{flow_unet_ddpm_times}", "student_init_path": "{flow_unet_reflow_warm_ddpm_times}"},
 )
+# the same within the 20,000-step budget: the teacher's 15,000-step checkpoint, from which a warm student of 3,000
+# steps (on the same pairs) starts, then 2,000 consistency steps
+TRAININGS["flow_unet_reflow_warm_ddpm_times_steps3000"] = TRAININGS["flow_unet_reflow_warm"]
+TRAININGS["consistency_unet_ddpm_times_equal_budget"] = (
+    "consistency_unet",
+    {
+        "teacher_path": "{flow_unet_ddpm_times@15000}",
+        "student_init_path": "{flow_unet_reflow_warm_ddpm_times_steps3000}",
+    },
+)
 # the same with LeRobot's diffusion (DDPM-100's checkpoint) as its teacher, its noise prediction read as a velocity
 TRAININGS["consistency_unet_ddpm"] = (
     "consistency_unet",
@@ -99,6 +110,7 @@ REFLOW_TEACHER = "flow_unet"
 REFLOW_TEACHERS: dict[str, str] = {
     "flow_unet_reflow_ddpm": "diffusion",
     "flow_unet_reflow_warm_ddpm_times": "flow_unet_ddpm_times",
+    "flow_unet_reflow_warm_ddpm_times_steps3000": "flow_unet_ddpm_times",
 }
 # reflow run -> the fraction of the budget at which the teacher checkpoint is taken; a run that starts from
 # the teacher's weights trains for the rest of the budget, so that teacher and student steps add up to it
@@ -107,6 +119,7 @@ REFLOW_TEACHER_FRACTION: dict[str, float] = {
     "flow_unet_reflow_ddpm": 1.0,
     "flow_unet_reflow_warm": 0.75,
     "flow_unet_reflow_warm_ddpm_times": 0.75,
+    "flow_unet_reflow_warm_ddpm_times_steps3000": 0.75,
 }
 # runs trained for fewer steps than the budget, so that their training costs the wall time of the run named
 # here at the full budget: steps = budget x (that run's step time / this run's), both from one benchmark
@@ -115,16 +128,20 @@ EQUAL_WALL: dict[str, tuple[str, str]] = {
 }
 # runs that start from trained checkpoints and train for a number of steps of their own, not the budget
 OWN_STEPS: dict[str, int] = {
-    run: 2000
-    for run in (
-        "dmd_unet",
-        "dmd_unet_ddpm",
-        "consistency_unet",
-        "consistency_unet_mse",
-        "consistency_unet_ddpm",
-        "consistency_unet_ddpm_times",
-        *OFP_RUNS,
-    )
+    "flow_unet_reflow_warm_ddpm_times_steps3000": 3000,
+    **{
+        run: 2000
+        for run in (
+            "dmd_unet",
+            "dmd_unet_ddpm",
+            "consistency_unet",
+            "consistency_unet_mse",
+            "consistency_unet_ddpm",
+            "consistency_unet_ddpm_times",
+            "consistency_unet_ddpm_times_equal_budget",
+            *OFP_RUNS,
+        )
+    },
 }
 # evaluated setting -> (training run, eval-time config overrides of the same checkpoint)
 SETTINGS: dict[str, tuple[str, dict]] = {
@@ -269,6 +286,16 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         "consistency_unet_ddpm_times",
         {"num_inference_steps": 1, "chain_time": 0.75},
     ),
+    # and within the budget: its 3,000-step student with the shipped student's options, itself chained at t0 = 0.75
+    "flow_unet_reflow_warm_ddpm_times_steps3000_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16": (
+        "flow_unet_reflow_warm_ddpm_times_steps3000",
+        {"num_inference_steps": 1, "sampling_temperature": 0.5, "chain_time": 0.25}
+        | {"stall_distance": 0.08, "stall_candidates": 16},
+    ),
+    "consistency_unet_ddpm_times_equal_budget_k1_chained0.75": (
+        "consistency_unet_ddpm_times_equal_budget",
+        {"num_inference_steps": 1, "chain_time": 0.75},
+    ),
     # the consistency student with the squared error on its flow-matching rows
     **{f"consistency_unet_mse_k{k}": ("consistency_unet_mse", {"num_inference_steps": k}) for k in (1, 2)},
     **{
@@ -324,6 +351,7 @@ STALL_CANDIDATES = {  # chained setting -> M
     **{f"flow_unet_ddpm_times_k1_chained{t}": (16,) for t in (0.5, 0.75, 0.9)},
     "consistency_unet_k1_chained0.75": (16,),
     "consistency_unet_ddpm_times_k1_chained0.75": (16,),
+    "consistency_unet_ddpm_times_equal_budget_k1_chained0.75": (16,),
     "flow_unet_reflow_ddpm_k1_chained0.75": (16,),
 }
 SETTINGS.update(
@@ -398,6 +426,8 @@ LARGE_EVAL = (
     "consistency_unet_ddpm_times_k1_chained0.75",
     "consistency_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",
     "consistency_unet_k1_chained0.75_stall0.08_stallcandidates16",
+    # and its setting within the budget (set before its screen)
+    "consistency_unet_ddpm_times_equal_budget_k1_chained0.75_stall0.08_stallcandidates16",
 )
 
 
@@ -541,18 +571,25 @@ def checkpoint(work_dir: Path, run: str, step: int) -> Path:
 SHIPPED_CHECKPOINTS = "report/checkpoints/"  # the exporter's folder: report/checkpoints/<run>
 
 
-def study_inputs(run: str) -> dict[str, str]:
-    """ "{<name>}" in `run`'s config (a teacher, first weights) -> the study run whose final checkpoint fills it:
-    the run `name` trained with `run`'s seed."""
-    values = [v[1:-1] for v in TRAININGS[run][1].values() if isinstance(v, str) and v.startswith("{")]
-    return {name: seeded(name, training_seed(run)) for name in values if name in TRAININGS}
+def study_inputs(run: str) -> dict[str, tuple[str, int | None]]:
+    """A "{<name>}" or "{<name>@<step>}" in `run`'s config (a teacher, first weights) -> (the study run whose
+    checkpoint fills it, i.e. the run `name` trained with `run`'s seed; that step, or None for its final one)."""
+    fields = [v[1:-1] for v in TRAININGS[run][1].values() if isinstance(v, str) and v.startswith("{")]
+    inputs = {}
+    for field in fields:
+        name, _, step = field.partition("@")
+        if name in TRAININGS:
+            inputs[field] = (seeded(name, training_seed(run)), int(step) if step else None)
+    return inputs
 
 
-def builds_on(run: str) -> tuple[str, ...]:
-    """The runs whose checkpoints `run`'s config names (a teacher, a generator's first weights), shipped or the
-    study's own (`study_inputs`): their training is part of its cost."""
+def builds_on(run: str) -> tuple[tuple[str, int | None], ...]:
+    """(run, step, or None for all of it) of each run whose checkpoint `run`'s config names (a teacher, a
+    generator's first weights), shipped (its final one) or the study's own (`study_inputs`): its training up to
+    there is part of `run`'s cost."""
     paths = [v for v in TRAININGS[run][1].values() if isinstance(v, str) and v.startswith(SHIPPED_CHECKPOINTS)]
-    return tuple(path.removeprefix(SHIPPED_CHECKPOINTS) for path in paths) + tuple(study_inputs(run).values())
+    shipped = tuple((path.removeprefix(SHIPPED_CHECKPOINTS), None) for path in paths)
+    return shipped + tuple(study_inputs(run).values())
 
 
 def warm_started(run: str) -> bool:
