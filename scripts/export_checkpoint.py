@@ -30,11 +30,14 @@ from lerobot_flowpolicies.study.machine import describe_machine
 from lerobot_flowpolicies.study.settings import (
     SETTINGS,
     SHIPPED_DEFAULTS,
+    TRAININGS,
     as_trained,
     checkpoint,
     nfe,
     policy_flags,
+    study_inputs,
 )
+from lerobot_flowpolicies.study.tables import inherited
 from lerobot_flowpolicies.study.train import parse_train_log
 
 REPO = Path(__file__).resolve().parents[1]
@@ -99,6 +102,27 @@ def measured_results(run: str, step: int, trained_policy: dict) -> list[dict]:
     return rows
 
 
+def started_from(run: str, train: dict, step: int) -> str | None:
+    """What the card says `run`'s training started from: its reflow teacher's checkpoint (train_<run>.json's
+    `train` warm_start), or the study runs' checkpoints its config names (`study_inputs`), with the steps of all
+    the training it builds on (`inherited`) and its own `step`; None for a run trained from scratch."""
+    if "warm_start" in train:
+        return (
+            f"the `{train['warm_start']['run']}` run's checkpoint at step {train['warm_start']['steps']} (its reflow "
+            f"teacher, which also drew the pairs): {train['warm_start']['steps'] + step} steps in all"
+        )
+    inputs = study_inputs(run)
+    if not inputs:
+        return None
+    fields = [
+        f"`{field}`: the `{source}` run's checkpoint" + (f" at step {at}" if at else "")
+        for field, value in TRAININGS[run][1].items()
+        if isinstance(value, str) and value[1:-1] in inputs
+        for source, at in [inputs[value[1:-1]]]
+    ]
+    return f"{'; '.join(fields)} ({inherited(RESULTS, run)['steps'] + step} steps in all)"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--run", required=True, help="a training run of the study (lerobot_flowpolicies.study)")
@@ -131,12 +155,7 @@ def main() -> None:
         training={k: train_config[k] for k in ("steps", "batch_size", "seed")},
         dataset=dataset_card_fields(LeRobotDatasetMetadata(repo_id)),
         training_command=train["segments"][0]["command"],
-        started_from=(
-            f"the `{train['warm_start']['run']}` run's checkpoint at step {train['warm_start']['steps']} (its reflow "
-            f"teacher, which also drew the pairs): {train['warm_start']['steps'] + args.step} steps in all"
-        )
-        if "warm_start" in train
-        else None,
+        started_from=started_from(args.run, train, args.step),
         env=EnvConfig.get_choice_class(env["type"])(obs_type=env["obs_type"]),
         results=results,
         results_note=(

@@ -64,3 +64,22 @@ def test_the_exporter_clears_training_only_paths_and_sets_the_shipped_defaults(t
         assert str(tmp_path) not in (tmp_path / name).read_text() and "/data/pairs" not in (tmp_path / name).read_text()
     loaded = PreTrainedConfig.from_pretrained(tmp_path)
     assert loaded.sampling_temperature == 0.5 and loaded.reflow_pairs_path is None and loaded.pretrained_path is None
+
+
+def test_a_card_names_what_its_runs_training_started_from_and_the_steps_of_all_of_it():
+    export = load_script("export_checkpoint")
+    warm = {"warm_start": {"run": "flow_unet", "steps": 15_000}}
+    assert export.started_from("flow_unet_reflow_warm", warm, 5_000) == (
+        "the `flow_unet` run's checkpoint at step 15000 (its reflow teacher, which also drew the pairs): 20000 steps "
+        "in all"
+    )
+    # from the committed records: the teacher's 20,000 steps and the student's 5,000 (its 15,000 within them)
+    assert export.started_from("consistency_unet_ddpm_times", {}, 2_000) == (
+        "`teacher_path`: the `flow_unet_ddpm_times` run's checkpoint; `student_init_path`: the "
+        "`flow_unet_reflow_warm_ddpm_times` run's checkpoint (27000 steps in all)"
+    )
+    assert export.started_from("consistency_unet_ddpm_times_equal_budget", {}, 2_000) == (
+        "`teacher_path`: the `flow_unet_ddpm_times` run's checkpoint at step 15000; `student_init_path`: the "
+        "`flow_unet_reflow_warm_ddpm_times_steps3000` run's checkpoint (20000 steps in all)"
+    )
+    assert export.started_from("flow_unet", {}, 20_000) is None

@@ -547,6 +547,13 @@ SHIPPED_DEFAULTS: dict[str, tuple[str, str]] = {
         "drawn afresh, 16 times in the same call, the draw whose executed actions travel farthest kept: the most "
         "successes of its settings on the screen",
     ),
+    "consistency_unet_ddpm_times": (
+        "consistency_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",
+        "one jump, each chunk after an episode's first started at t0 = 0.75 from the previous chunk (chained "
+        "sampling), and where the agent moved less than 0.08 (normalised) since the previous chunk drawn afresh, 16 "
+        "times in the same call, the draw whose executed actions travel farthest kept: the most successes of its "
+        "settings on the screen",
+    ),
 }
 
 

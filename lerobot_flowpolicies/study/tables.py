@@ -47,6 +47,7 @@ DETAILS_ONLY_HELD_OUT = (
     "flow_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
     "flow_unet_reflow_warm_k1_temperature0.5",
+    "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
     "ofp_unet_no_guidance_k1_chained0.15",
     "dmd_unet_k1_temperature0.5",
     "consistency_unet_k1_chained0.75",
@@ -56,6 +57,9 @@ DETAILS_ONLY_HELD_OUT = (
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_correlated1",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08_candidates16",
     "flow_unet_reflow_warm_k1_chained0.25_candidates16",
+    "consistency_unet_ddpm_times_k1_chained0.75",
+    "consistency_unet_k1_chained0.75_stall0.08_stallcandidates16",
+    "consistency_unet_ddpm_times_equal_budget_k1_chained0.75_stall0.08_stallcandidates16",
     *SEEDED_LARGE_EVAL,
 )
 # the report's own GIFs: diffusion against regression, and the best flow policies at 10 calls and at one
@@ -226,7 +230,7 @@ FINALIST_CHANGES = {
     f"{CHAINED}_stall0.08_stallcandidates16": f"{CHAINED}_stall0.08",
     "flow_unet_k1_chained0.75_stall0.08_stallcandidates16": "flow_unet_k1_chained0.75",
 }
-# settings chosen on the screen (or, as the student of diffusion's pairs and flow at DDPM's times and its student, set
+# settings chosen on the screen (or, as the student of diffusion's pairs, flow at DDPM's times and its students, set
 # before it) -> the setting each changes; both, and DDPM-100, compared on the env seeds the screen did not use
 CHOSEN_ON_SCREEN = {
     "flow_unet_reflow_warm_k1_temperature0.5": "flow_unet_reflow_warm_k1",
@@ -241,6 +245,14 @@ CHOSEN_ON_SCREEN = {
     "dmd_unet_k1_temperature0.5": "flow_unet_reflow_warm_k1_temperature0.5",
     "flow_unet_k1_chained0.75": "flow_unet_k1",
     "consistency_unet_k1_chained0.75": "consistency_unet_k1",
+    "consistency_unet_k1_chained0.75_stall0.08_stallcandidates16": "consistency_unet_k1_chained0.75",
+    "consistency_unet_ddpm_times_k1_chained0.75": "consistency_unet_k1_chained0.75",
+    "consistency_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16": (
+        "consistency_unet_ddpm_times_k1_chained0.75"
+    ),
+    "consistency_unet_ddpm_times_equal_budget_k1_chained0.75_stall0.08_stallcandidates16": (
+        "consistency_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16"
+    ),
     "ofp_unet_no_guidance_k1_chained0.15": "ofp_unet_no_guidance_k1",
     "flow_unet_reflow_warm_k1_chained0.25": "flow_unet_reflow_warm_k1",
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": "flow_unet_reflow_warm_k1_temperature0.5_chained0.25",
