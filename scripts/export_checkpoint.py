@@ -115,7 +115,7 @@ def started_from(run: str, train: dict, step: int) -> str | None:
     if not inputs:
         return None
     fields = [
-        f"`{field}`: the `{source}` run's checkpoint" + (f" at step {at}" if at else "")
+        f"`{field}`: the `{source}` run's checkpoint" + ("" if at is None else f" at step {at}")
         for field, value in TRAININGS[run][1].items()
         if isinstance(value, str) and value[1:-1] in inputs
         for source, at in [inputs[value[1:-1]]]

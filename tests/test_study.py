@@ -15,7 +15,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from policy_helpers import fork_batch, tiny_config, tiny_policy
 
 from lerobot_flowpolicies.common.configuration_unet_policy import ChainedSamplingConfig, GenerativeUnetConfig
-from lerobot_flowpolicies.study import runner
+from lerobot_flowpolicies.study import runner, settings
 from lerobot_flowpolicies.study.benchmark import stalled_chunk_latencies
 from lerobot_flowpolicies.study.in_memory_dataset import InMemoryWindows
 from lerobot_flowpolicies.study.runner import Study, evaluation_points, settings_of, write_result
@@ -179,10 +179,16 @@ def test_a_warm_started_reflow_run_fine_tunes_its_teachers_checkpoint_for_the_re
     pusht_study.reflow_pairs("flow_unet", 15_000).touch()  # drawn already: the command is built without drawing
     segments = [{"to_step": step, "wall_s": 10.0} for step in (5_000, 10_000, 15_000, 20_000)]
     write_result(pusht_study.results / "train_flow_unet.json", {"segments": segments})
+    pairs = {
+        "wall_s": 7.0,
+        "command": "lerobot-flowpolicies-reflow-pairs --output=reflow_pairs_flow_unet_015000.safetensors",
+    }
+    write_result(pusht_study.results / "train_other.json", {"run": "other", "reflow_pairs": pairs})
     flags = pusht_study.trainer_command("flow_unet_reflow_warm", 5_000, 20_000)
-    # the pairs' cost is the run's that drew them; the teacher's 15,000 steps are this one's too
+    # the pairs drawn for another run and the teacher's 15,000 steps are this one's cost too
     recorded = json.loads((pusht_study.results / "train_flow_unet_reflow_warm.json").read_text())
     assert recorded["warm_start"] == {"run": "flow_unet", "steps": 15_000, "wall_s": 30.0}
+    assert recorded["reflow_pairs"] == pairs | {"drawn_for": "other"} and recorded["wall_s"] == 7.0
     teacher = pusht_study.work / "flow_unet/checkpoints/015000/pretrained_model"
     assert f"--policy.pretrained_path={teacher}" in flags
     assert f"--policy.reflow_pairs_path={pusht_study.work / 'reflow_pairs_flow_unet_015000.safetensors'}" in flags
@@ -221,7 +227,6 @@ def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_s
     assert {"diffusion_seed1001_ddpm100", "flow_unet_seed1002_k1_chained0.75"} <= set(LARGE_EVAL)
     assert "flow_unet_seed1001_k10" not in LARGE_EVAL
     pusht_study.reflow_pairs("flow_unet_seed1002", 15_000).touch()
-    write_result(pusht_study.results / "train_flow_unet_seed1002.json", {"segments": []})
     flags = pusht_study.trainer_command("flow_unet_reflow_warm_seed1002", 5_000, 20_000)
     teacher = pusht_study.work / "flow_unet_seed1002/checkpoints/015000/pretrained_model"
     assert {"--seed=1002", f"--policy.pretrained_path={teacher}"} <= set(flags)
@@ -302,6 +307,12 @@ def test_a_run_built_on_other_study_runs_names_their_final_checkpoints_and_has_t
     calls.clear()
     pusht_study.run(["consistency_unet_ddpm_times"], 20_000, {"rows": []})
     assert calls == [("consistency_unet_ddpm_times", 2_000, None)]
+
+
+def test_a_config_naming_no_study_run_is_refused(monkeypatch):
+    monkeypatch.setitem(settings.TRAININGS, "bad", ("consistency_unet", {"teacher_path": "{flow_unet_ddpm_time}"}))
+    with pytest.raises(ValueError, match="no run flow_unet_ddpm_time"):
+        settings.study_inputs("bad")
 
 
 def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where_the_studys_own_is_gone(pusht_study):

@@ -203,8 +203,27 @@ class Study:
             subprocess.run(cmd, check=True, stdout=log, stderr=subprocess.STDOUT, cwd=self.repo)
         wall = time.perf_counter() - start
         pairs = {"teacher_step": step, "wall_s": wall, "command": self.relative(cmd), **self.provenance()}
-        info = {"run": run, "segments": [], "wall_s": wall, "reflow_pairs": pairs}
-        if settings.warm_started(run):
+        self.record_start(run, teacher, step, pairs)
+
+    def record_start(self, run: str, teacher: str, step: int, pairs: dict | None = None) -> None:
+        """Start train_<run>.json with what the reflow run `run` costs before its first step, where recorded: the
+        drawing of its pairs (`pairs`; by default the record of the run that drew the same table) and, if it is
+        warm-started, its teacher's training up to `step`."""
+        if pairs is None:
+            table = self.reflow_pairs(teacher, step).name
+            drawn = [json.loads(path.read_text()) for path in sorted(self.results.glob("train_*.json"))]
+            pairs = next(
+                (
+                    info["reflow_pairs"] | {"drawn_for": info["run"]}
+                    for info in drawn
+                    if table in info.get("reflow_pairs", {}).get("command", "")
+                ),
+                None,
+            )
+        info = {"run": run, "segments": [], "wall_s": 0.0}
+        if pairs is not None:
+            info |= {"wall_s": pairs["wall_s"], "reflow_pairs": pairs}
+        if settings.warm_started(run) and (self.results / f"train_{teacher}.json").exists():
             info["warm_start"] = self.teacher_cost(teacher, step)
         write_result(self.results / f"train_{run}.json", info)
 
@@ -265,17 +284,16 @@ class Study:
         shutil.rmtree(out, ignore_errors=True)
         (self.work / f"{run}.log").unlink(missing_ok=True)  # the log of the run this one replaces
         fill = {
-            name: self.trained_checkpoint(source, step or run_steps(source, budget, {}))
+            name: self.trained_checkpoint(source, run_steps(source, budget, {}) if step is None else step)
             for name, (source, step) in study_inputs(run).items()
         }
         if uses_reflow_pairs(run):
             teacher, step = reflow_source(run, budget)
             fill |= {"pairs": self.reflow_pairs(teacher, step), "teacher": self.trained_checkpoint(teacher, step)}
-            info_path = self.results / f"train_{run}.json"
             if not fill["pairs"].exists():
                 self.draw_reflow_pairs(run, teacher, step)
-            elif settings.warm_started(run) and not info_path.exists():  # pairs drawn for another run, costed there
-                write_result(info_path, {"run": run, "segments": [], "warm_start": self.teacher_cost(teacher, step)})
+            elif not (self.results / f"train_{run}.json").exists():
+                self.record_start(run, teacher, step)
         policy_type, overrides = TRAININGS[run]
         return [
             *trainer,
@@ -428,7 +446,7 @@ class Study:
 
         for run in list(runs):
             for source, step in study_inputs(run).values():
-                step = step or run_steps(source, budget, benchmark)
+                step = run_steps(source, budget, benchmark) if step is None else step
                 if self.needs_training(run, steps[run]) and not self.trained_checkpoint(source, step).is_dir():
                     train_first(source, step, run)
         for run in [run for run in runs if uses_reflow_pairs(run)]:

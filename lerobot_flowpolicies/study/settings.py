@@ -113,7 +113,8 @@ REFLOW_TEACHERS: dict[str, str] = {
     "flow_unet_reflow_warm_ddpm_times_steps3000": "flow_unet_ddpm_times",
 }
 # reflow run -> the fraction of the budget at which the teacher checkpoint is taken; a run that starts from
-# the teacher's weights trains for the rest of the budget, so that teacher and student steps add up to it
+# the teacher's weights trains for the rest of the budget, so that teacher and student steps add up to it, unless
+# `OWN_STEPS` gives it its own
 REFLOW_TEACHER_FRACTION: dict[str, float] = {
     "flow_unet_reflow": 1.0,
     "flow_unet_reflow_ddpm": 1.0,
@@ -585,8 +586,12 @@ def study_inputs(run: str) -> dict[str, tuple[str, int | None]]:
     inputs = {}
     for field in fields:
         name, _, step = field.partition("@")
-        if name in TRAININGS:
-            inputs[field] = (seeded(name, training_seed(run)), int(step) if step else None)
+        if name in ("pairs", "teacher"):  # the reflow run's own (`reflow_source`)
+            continue
+        source = seeded(name, training_seed(run))
+        if source not in TRAININGS:
+            raise ValueError(f"{run}'s config names {{{field}}}, but the study has no run {source}")
+        inputs[field] = (source, int(step) if step else None)
     return inputs
 
 
@@ -605,9 +610,9 @@ def warm_started(run: str) -> bool:
 
 
 def run_steps(run: str, budget: int, benchmark: dict) -> int:
-    """The training steps of `run`: the budget; for a warm-started run what its teacher left of it; for an
-    `OWN_STEPS` run its own; for an `EQUAL_WALL` run the budget scaled by the benchmark's
-    (report/results/benchmark_cpu.json) train step times, to the nearest 100."""
+    """The training steps of `run` (or of the run it repeats with another seed): an `OWN_STEPS` run's own; a
+    warm-started run's, what its teacher left of the budget; an `EQUAL_WALL` run's, the budget scaled by the
+    benchmark's (report/results/benchmark_cpu.json) train step times, to the nearest 100; else the budget."""
     if base_run(run) in OWN_STEPS:
         return OWN_STEPS[base_run(run)]
     if warm_started(run):
@@ -619,3 +624,7 @@ def run_steps(run: str, budget: int, benchmark: dict) -> int:
     if reference not in step_s or own not in step_s:
         raise ValueError(f"{run} needs the step times of {reference} and {own}: run scripts/benchmark_policies.py")
     return round(budget * step_s[reference] / step_s[own] / 100) * 100
+
+
+for _run in TRAININGS:  # every "{<run>}" names a study run, of each seed the run is trained with
+    study_inputs(_run)

@@ -321,7 +321,8 @@ def seed_table(finals: dict[str, dict], n_episodes: int = 100) -> list[str]:
         "| setting | "
         + " | ".join(f"seed {seed}: success %, avg max reward" for seed in TRAINING_SEEDS)
         + f" | seeds | success % over seeds (mean ± sd) | only this one / only {REFERENCE} of its seed "
-        "| sign test p, summed over seeds | max reward minus its, over seeds (95% interval) |",
+        f"| sign test p, summed over seeds | max reward minus {REFERENCE}'s of its seed, episodes pooled "
+        "(paired t 95% interval) |",
         "|---|" + "---:|" * (len(TRAINING_SEEDS) + 5),
     ]
 
