@@ -30,7 +30,6 @@ from lerobot_flowpolicies.study.machine import describe_machine
 from lerobot_flowpolicies.study.settings import (
     SETTINGS,
     SHIPPED_DEFAULTS,
-    TRAININGS,
     as_trained,
     checkpoint,
     nfe,
@@ -111,15 +110,12 @@ def started_from(run: str, train: dict, step: int) -> str | None:
             f"the `{train['warm_start']['run']}` run's checkpoint at step {train['warm_start']['steps']} (its reflow "
             f"teacher, which also drew the pairs): {train['warm_start']['steps'] + step} steps in all"
         )
-    inputs = study_inputs(run)
-    if not inputs:
-        return None
     fields = [
         f"`{field}`: the `{source}` run's checkpoint" + ("" if at is None else f" at step {at}")
-        for field, value in TRAININGS[run][1].items()
-        if isinstance(value, str) and value[1:-1] in inputs
-        for source, at in [inputs[value[1:-1]]]
+        for field, (source, at) in study_inputs(run).items()
     ]
+    if not fields:
+        return None
     return f"{'; '.join(fields)} ({inherited(RESULTS, run)['steps'] + step} steps in all)"
 
 

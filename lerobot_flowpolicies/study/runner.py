@@ -283,23 +283,24 @@ class Study:
             ]
         shutil.rmtree(out, ignore_errors=True)
         (self.work / f"{run}.log").unlink(missing_ok=True)  # the log of the run this one replaces
-        fill = {
-            name: self.trained_checkpoint(source, run_steps(source, budget, {}) if step is None else step)
-            for name, (source, step) in study_inputs(run).items()
-        }
+        fill = {}
         if uses_reflow_pairs(run):
             teacher, step = reflow_source(run, budget)
-            fill |= {"pairs": self.reflow_pairs(teacher, step), "teacher": self.trained_checkpoint(teacher, step)}
+            fill = {"pairs": self.reflow_pairs(teacher, step), "teacher": self.trained_checkpoint(teacher, step)}
             if not fill["pairs"].exists():
                 self.draw_reflow_pairs(run, teacher, step)
             elif not (self.results / f"train_{run}.json").exists():
                 self.record_start(run, teacher, step)
         policy_type, overrides = TRAININGS[run]
+        checkpoints = {
+            field: self.trained_checkpoint(source, run_steps(source, budget, {}) if step is None else step)
+            for field, (source, step) in study_inputs(run).items()
+        }
         return [
             *trainer,
             f"--config_path={self.repo / CONFIG}",
             f"--policy.type={policy_type}",
-            *policy_flags({k: str(v).format(**fill) for k, v in overrides.items()}),
+            *policy_flags({k: str(v).format(**fill) for k, v in (overrides | checkpoints).items()}),
             f"--steps={steps}",
             f"--save_freq={steps // 4}",
             f"--seed={training_seed(run)}",

@@ -580,17 +580,17 @@ SHIPPED_CHECKPOINTS = "report/checkpoints/"  # the exporter's folder: report/che
 
 
 def study_inputs(run: str) -> dict[str, tuple[str, int | None]]:
-    """A "{<name>}" or "{<name>@<step>}" in `run`'s config (a teacher, first weights) -> (the study run whose
-    checkpoint fills it, i.e. the run `name` trained with `run`'s seed; that step, or None for its final one)."""
-    fields = [v[1:-1] for v in TRAININGS[run][1].values() if isinstance(v, str) and v.startswith("{")]
+    """Each config field of `run` set to "{<name>}" or "{<name>@<step>}" (a teacher, first weights) -> (the study
+    run whose checkpoint fills it, i.e. the run `name` trained with `run`'s seed; that step, or None for its final
+    one)."""
     inputs = {}
-    for field in fields:
-        name, _, step = field.partition("@")
-        if name in ("pairs", "teacher"):  # the reflow run's own (`reflow_source`)
-            continue
+    for field, value in TRAININGS[run][1].items():
+        if not (isinstance(value, str) and value.startswith("{")) or value in ("{pairs}", "{teacher}"):
+            continue  # not a placeholder, or the reflow run's own (`reflow_source`)
+        name, _, step = value[1:-1].partition("@")
         source = seeded(name, training_seed(run))
         if source not in TRAININGS:
-            raise ValueError(f"{run}'s config names {{{field}}}, but the study has no run {source}")
+            raise ValueError(f"{run}'s config names {value}, but the study has no run {source}")
         inputs[field] = (source, int(step) if step else None)
     return inputs
 
