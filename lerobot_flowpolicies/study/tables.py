@@ -44,6 +44,7 @@ LEARNING_CURVES = (
 # the report's held-out table: the settings of `CHOSEN_ON_SCREEN` but these, which details.md's alone holds
 DETAILS_ONLY_HELD_OUT = (
     "flow_unet_reflow_ddpm_k1",
+    "flow_unet_ddpm_times_k10",
     "flow_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25_stall0.08",
     "flow_unet_reflow_warm_k1_temperature0.5",
