@@ -294,6 +294,10 @@ def test_a_run_built_on_other_study_runs_names_their_final_checkpoints_and_has_t
         f"--policy.teacher_path={pusht_study.checkpoint('flow_unet_ddpm_times', 15_000)}",
         f"--policy.student_init_path={pusht_study.checkpoint('flow_unet_reflow_warm_ddpm_times_steps3000', 3_000)}",
     } <= set(within_budget)
+    from_teacher = pusht_study.trainer_command("consistency_unet_ddpm_times_from_teacher", 5_000, 20_000)
+    assert f"--policy.teacher_path={pusht_study.checkpoint('flow_unet_ddpm_times', 15_000)}" in from_teacher
+    assert not any(flag.startswith("--policy.student_init_path") for flag in from_teacher)  # the teacher's weights
+    assert run_steps("consistency_unet_ddpm_times_from_teacher", 20_000, {"rows": []}) == 5_000
     calls = []
     pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
     pusht_study.run(["consistency_unet_ddpm_times"], 20_000, {"rows": []})
@@ -582,6 +586,8 @@ def test_a_distilled_run_counts_the_training_of_the_runs_it_builds_on(tmp_path):
         json.dumps({"steps_done": 3_000, "wall_s": 9.0, "warm_start": ddpm_times_warm_start})
     )
     assert inherited(tmp_path, "consistency_unet_ddpm_times_equal_budget") == {"steps": 18_000, "wall_s": 49.0}
+    # started from its teacher's weights: the teacher up to 15,000 steps is all it inherits
+    assert inherited(tmp_path, "consistency_unet_ddpm_times_from_teacher") == {"steps": 15_000, "wall_s": 40.0}
 
 
 def test_the_benchmark_times_the_chunks_drawn_right_after_a_stall_with_all_their_candidates():

@@ -68,6 +68,12 @@ TRAININGS["consistency_unet_ddpm_times_equal_budget"] = (
         "student_init_path": "{flow_unet_reflow_warm_ddpm_times_steps3000}",
     },
 )
+# consistency distillation as Consistency Policy starts it, from the teacher's own weights (no reflow student):
+# the teacher's 15,000-step checkpoint, then 5,000 consistency steps, within the budget
+TRAININGS["consistency_unet_ddpm_times_from_teacher"] = (
+    "consistency_unet",
+    {"teacher_path": "{flow_unet_ddpm_times@15000}"},
+)
 # the same with LeRobot's diffusion (DDPM-100's checkpoint) as its teacher, its noise prediction read as a velocity
 TRAININGS["consistency_unet_ddpm"] = (
     "consistency_unet",
@@ -130,6 +136,7 @@ EQUAL_WALL: dict[str, tuple[str, str]] = {
 # runs that start from trained checkpoints and train for a number of steps of their own, not the budget
 OWN_STEPS: dict[str, int] = {
     "flow_unet_reflow_warm_ddpm_times_steps3000": 3000,
+    "consistency_unet_ddpm_times_from_teacher": 5000,
     **{
         run: 2000
         for run in (
@@ -297,6 +304,23 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         "consistency_unet_ddpm_times_equal_budget",
         {"num_inference_steps": 1, "chain_time": 0.75},
     ),
+    # and from its teacher's 15,000-step weights: one jump, at temperature 0.5, and chained at consistency_unet's t0
+    # and lower ones
+    "consistency_unet_ddpm_times_from_teacher_k1": (
+        "consistency_unet_ddpm_times_from_teacher",
+        {"num_inference_steps": 1},
+    ),
+    "consistency_unet_ddpm_times_from_teacher_k1_temperature0.5": (
+        "consistency_unet_ddpm_times_from_teacher",
+        {"num_inference_steps": 1, "sampling_temperature": 0.5},
+    ),
+    **{
+        f"consistency_unet_ddpm_times_from_teacher_k1_chained{t}": (
+            "consistency_unet_ddpm_times_from_teacher",
+            {"num_inference_steps": 1, "chain_time": t},
+        )
+        for t in (0.25, 0.5, 0.75)
+    },
     # the consistency student with the squared error on its flow-matching rows
     **{f"consistency_unet_mse_k{k}": ("consistency_unet_mse", {"num_inference_steps": k}) for k in (1, 2)},
     **{
@@ -353,6 +377,8 @@ STALL_CANDIDATES = {  # chained setting -> M
     "consistency_unet_k1_chained0.75": (16,),
     "consistency_unet_ddpm_times_k1_chained0.75": (16,),
     "consistency_unet_ddpm_times_equal_budget_k1_chained0.75": (16,),
+    **{f"consistency_unet_ddpm_times_from_teacher_k1{chained}": (16,) for chained in ("", "_chained0.25")},
+    "consistency_unet_ddpm_times_from_teacher_k1_chained0.75": (16,),
     "flow_unet_reflow_ddpm_k1_chained0.75": (16,),
 }
 SETTINGS.update(
@@ -429,6 +455,9 @@ LARGE_EVAL = (
     "consistency_unet_k1_chained0.75_stall0.08_stallcandidates16",
     # and its setting within the budget (set before its screen)
     "consistency_unet_ddpm_times_equal_budget_k1_chained0.75_stall0.08_stallcandidates16",
+    # and the one started from its teacher's weights (set before its screen), and its screen's best
+    "consistency_unet_ddpm_times_from_teacher_k1_chained0.75_stall0.08_stallcandidates16",
+    "consistency_unet_ddpm_times_from_teacher_k1_chained0.25",
 )
 
 
