@@ -586,8 +586,9 @@ def test_a_distilled_run_counts_the_training_of_the_runs_it_builds_on(tmp_path):
         json.dumps({"steps_done": 3_000, "wall_s": 9.0, "warm_start": ddpm_times_warm_start})
     )
     assert inherited(tmp_path, "consistency_unet_ddpm_times_equal_budget") == {"steps": 18_000, "wall_s": 49.0}
-    # started from its teacher's weights: the teacher up to 15,000 steps is all it inherits
+    # started from its teacher's weights: the teacher up to its checkpoint is all it inherits
     assert inherited(tmp_path, "consistency_unet_ddpm_times_from_teacher") == {"steps": 15_000, "wall_s": 40.0}
+    assert inherited(tmp_path, "consistency_unet_ddpm_times_from_teacher10000") == {"steps": 10_000, "wall_s": 25.0}
 
 
 def test_the_benchmark_times_the_chunks_drawn_right_after_a_stall_with_all_their_candidates():

@@ -74,6 +74,11 @@ TRAININGS["consistency_unet_ddpm_times_from_teacher"] = (
     "consistency_unet",
     {"teacher_path": "{flow_unet_ddpm_times@15000}"},
 )
+# and the budget split the other way: the teacher's 10,000-step checkpoint, then 10,000 consistency steps
+TRAININGS["consistency_unet_ddpm_times_from_teacher10000"] = (
+    "consistency_unet",
+    {"teacher_path": "{flow_unet_ddpm_times@10000}"},
+)
 # the same with LeRobot's diffusion (DDPM-100's checkpoint) as its teacher, its noise prediction read as a velocity
 TRAININGS["consistency_unet_ddpm"] = (
     "consistency_unet",
@@ -137,6 +142,7 @@ EQUAL_WALL: dict[str, tuple[str, str]] = {
 OWN_STEPS: dict[str, int] = {
     "flow_unet_reflow_warm_ddpm_times_steps3000": 3000,
     "consistency_unet_ddpm_times_from_teacher": 5000,
+    "consistency_unet_ddpm_times_from_teacher10000": 10_000,
     **{
         run: 2000
         for run in (
@@ -321,6 +327,18 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         )
         for t in (0.25, 0.5, 0.75)
     },
+    # and from its 10,000-step weights: one jump, and chained at the two t0 above
+    "consistency_unet_ddpm_times_from_teacher10000_k1": (
+        "consistency_unet_ddpm_times_from_teacher10000",
+        {"num_inference_steps": 1},
+    ),
+    **{
+        f"consistency_unet_ddpm_times_from_teacher10000_k1_chained{t}": (
+            "consistency_unet_ddpm_times_from_teacher10000",
+            {"num_inference_steps": 1, "chain_time": t},
+        )
+        for t in (0.25, 0.75)
+    },
     # the consistency student with the squared error on its flow-matching rows
     **{f"consistency_unet_mse_k{k}": ("consistency_unet_mse", {"num_inference_steps": k}) for k in (1, 2)},
     **{
@@ -379,6 +397,7 @@ STALL_CANDIDATES = {  # chained setting -> M
     "consistency_unet_ddpm_times_equal_budget_k1_chained0.75": (16,),
     **{f"consistency_unet_ddpm_times_from_teacher_k1{chained}": (16,) for chained in ("", "_chained0.25")},
     "consistency_unet_ddpm_times_from_teacher_k1_chained0.75": (16,),
+    **{f"consistency_unet_ddpm_times_from_teacher10000_k1_chained{t}": (16,) for t in (0.25, 0.75)},
     "flow_unet_reflow_ddpm_k1_chained0.75": (16,),
 }
 SETTINGS.update(
@@ -458,6 +477,8 @@ LARGE_EVAL = (
     # and the one started from its teacher's weights (set before its screen), and its screen's best
     "consistency_unet_ddpm_times_from_teacher_k1_chained0.75_stall0.08_stallcandidates16",
     "consistency_unet_ddpm_times_from_teacher_k1_chained0.25",
+    # and the one with the budget split the other way (set before its screen)
+    "consistency_unet_ddpm_times_from_teacher10000_k1_chained0.75_stall0.08_stallcandidates16",
 )
 
 

@@ -63,6 +63,7 @@ DETAILS_ONLY_HELD_OUT = (
     "consistency_unet_ddpm_times_equal_budget_k1_chained0.75_stall0.08_stallcandidates16",
     "consistency_unet_ddpm_times_from_teacher_k1_chained0.75_stall0.08_stallcandidates16",
     "consistency_unet_ddpm_times_from_teacher_k1_chained0.25",
+    "consistency_unet_ddpm_times_from_teacher10000_k1_chained0.75_stall0.08_stallcandidates16",
     *SEEDED_LARGE_EVAL,
 )
 # the report's own GIFs: diffusion against regression, and the best flow policies at 10 calls and at one
@@ -260,6 +261,9 @@ CHOSEN_ON_SCREEN = {
         "consistency_unet_ddpm_times_equal_budget_k1_chained0.75_stall0.08_stallcandidates16"
     ),
     "consistency_unet_ddpm_times_from_teacher_k1_chained0.25": (
+        "consistency_unet_ddpm_times_from_teacher_k1_chained0.75_stall0.08_stallcandidates16"
+    ),
+    "consistency_unet_ddpm_times_from_teacher10000_k1_chained0.75_stall0.08_stallcandidates16": (
         "consistency_unet_ddpm_times_from_teacher_k1_chained0.75_stall0.08_stallcandidates16"
     ),
     "ofp_unet_no_guidance_k1_chained0.15": "ofp_unet_no_guidance_k1",
