@@ -298,6 +298,9 @@ def test_a_run_built_on_other_study_runs_names_their_final_checkpoints_and_has_t
     assert f"--policy.teacher_path={pusht_study.checkpoint('flow_unet_ddpm_times', 15_000)}" in from_teacher
     assert not any(flag.startswith("--policy.student_init_path") for flag in from_teacher)  # the teacher's weights
     assert run_steps("consistency_unet_ddpm_times_from_teacher", 20_000, {"rows": []}) == 5_000
+    split = pusht_study.trainer_command("consistency_unet_ddpm_times_from_teacher10000", 10_000, 20_000)
+    assert f"--policy.teacher_path={pusht_study.checkpoint('flow_unet_ddpm_times', 10_000)}" in split
+    assert run_steps("consistency_unet_ddpm_times_from_teacher10000", 20_000, {"rows": []}) == 10_000
     calls = []
     pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
     pusht_study.run(["consistency_unet_ddpm_times"], 20_000, {"rows": []})

@@ -142,7 +142,7 @@ EQUAL_WALL: dict[str, tuple[str, str]] = {
 OWN_STEPS: dict[str, int] = {
     "flow_unet_reflow_warm_ddpm_times_steps3000": 3000,
     "consistency_unet_ddpm_times_from_teacher": 5000,
-    "consistency_unet_ddpm_times_from_teacher10000": 10_000,
+    "consistency_unet_ddpm_times_from_teacher10000": 10000,
     **{
         run: 2000
         for run in (
@@ -327,7 +327,7 @@ SETTINGS: dict[str, tuple[str, dict]] = {
         )
         for t in (0.25, 0.5, 0.75)
     },
-    # and from its 10,000-step weights: one jump, and chained at the two t0 above
+    # and from its 10,000-step weights: one jump, and chained at t0 = 0.25 and 0.75
     "consistency_unet_ddpm_times_from_teacher10000_k1": (
         "consistency_unet_ddpm_times_from_teacher10000",
         {"num_inference_steps": 1},
@@ -385,8 +385,9 @@ SETTINGS.update(
 # the restarted student at M = 4, 16 and 64, and at M = 16 for the same student chained and restarted at T = 0.75
 # and 1, for flow_unet at one call, chained at its t0 = 0.75 and restarted at the same d (and with M = 1), and for
 # the consistency student chained at its t0 = 0.75 (the highest average max reward of the one-call settings), the
-# student of diffusion's pairs chained at flow_unet's t0, and flow at DDPM's times chained at each of its t0
-STALL_CANDIDATES = {  # chained setting -> M
+# student of diffusion's pairs chained at flow_unet's t0, flow at DDPM's times chained at each of its t0, and the
+# consistency students started from their teacher's weights, unchained and chained
+STALL_CANDIDATES = {  # setting -> M
     "flow_unet_reflow_warm_k1_temperature0.5_chained0.25": (4, 16, 64),
     "flow_unet_reflow_warm_k1_temperature0.75_chained0.25": (16,),
     "flow_unet_reflow_warm_k1_chained0.25": (16,),
@@ -395,8 +396,7 @@ STALL_CANDIDATES = {  # chained setting -> M
     "consistency_unet_k1_chained0.75": (16,),
     "consistency_unet_ddpm_times_k1_chained0.75": (16,),
     "consistency_unet_ddpm_times_equal_budget_k1_chained0.75": (16,),
-    **{f"consistency_unet_ddpm_times_from_teacher_k1{chained}": (16,) for chained in ("", "_chained0.25")},
-    "consistency_unet_ddpm_times_from_teacher_k1_chained0.75": (16,),
+    **{f"consistency_unet_ddpm_times_from_teacher_k1{c}": (16,) for c in ("", "_chained0.25", "_chained0.75")},
     **{f"consistency_unet_ddpm_times_from_teacher10000_k1_chained{t}": (16,) for t in (0.25, 0.75)},
     "flow_unet_reflow_ddpm_k1_chained0.75": (16,),
 }
