@@ -24,9 +24,30 @@ TORCHRUN = [str(BIN / "torchrun"), "--standalone", "--nproc_per_node=2"]
 pytestmark = pytest.mark.slow
 
 
+def torchrun(*args: str) -> str:
+    """Run `TORCHRUN args` in a process group of its own and return its output; fail with the output's tail if it
+    exits non-zero, or if it runs past 300 s, after killing the whole group (torchrun and its workers)."""
+    proc = subprocess.Popen(
+        [*TORCHRUN, *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+        cwd=REPO,
+        start_new_session=True,
+    )
+    try:
+        stdout, stderr = proc.communicate(timeout=300)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        stdout, stderr = proc.communicate()
+        pytest.fail(f"torchrun ran past 300 s:\n{stdout[-3000:]}{stderr[-3000:]}")
+    assert proc.returncode == 0, stdout[-3000:] + stderr[-3000:]
+    return stdout + stderr
+
+
 def ddp_train(tiny_pusht, out: Path, policy_type: str, *extra: str) -> dict:
-    cmd = [
-        *TORCHRUN,
+    torchrun(
         str(REPO / "tests/ddp_worker.py"),
         "--dataset-root",
         str(tiny_pusht.root),
@@ -35,9 +56,7 @@ def ddp_train(tiny_pusht, out: Path, policy_type: str, *extra: str) -> dict:
         "--out",
         str(out),
         *extra,
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=300, cwd=REPO)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    )
     return json.loads((out / "ddp_report.json").read_text())
 
 
@@ -126,10 +145,8 @@ def test_killed_training_resumes_from_its_checkpoint(policy_type, reflow, tiny_p
 
 def test_lerobot_train_on_two_cpu_processes(tiny_pusht, tmp_path):
     out = tmp_path / "run"
-    cmd = [*TORCHRUN, *_train_cmd("meanflow_unet", tiny_pusht.root, out, 10)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=300, cwd=REPO)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert "Effective batch size: 4 x 2 = 8" in proc.stdout + proc.stderr
+    output = torchrun(*_train_cmd("meanflow_unet", tiny_pusht.root, out, 10))
+    assert "Effective batch size: 4 x 2 = 8" in output
     policy = get_policy_class("meanflow_unet").from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
     obs = {"observation.state": torch.zeros(1, 2), "observation.environment_state": torch.zeros(1, 16)}
     assert policy.select_action(obs).shape == (1, 2)
