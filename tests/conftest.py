@@ -8,7 +8,7 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 import pytest
 import torch
 
-import lerobot_flowpolicies.registry  # noqa: F401  (registers the plugin's types with LeRobot, as its start-up does)
+import lerobot_flowpolicies.registry  # noqa: F401  (registers the policy types, as LeRobot's start-up does)
 from lerobot_flowpolicies.study.machine import describe_machine
 
 TORCH_THREADS = 1  # every test's torch threads, on any machine (the suite runs one worker per core)
