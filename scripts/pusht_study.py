@@ -14,7 +14,6 @@ The runner commits nothing; commit its results afterwards, e.g.
 """
 
 import argparse
-import json
 from pathlib import Path
 
 from lerobot_flowpolicies.study.runner import Study
@@ -28,9 +27,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--policies", nargs="+", default=list(TRAININGS), choices=list(TRAININGS))
     parser.add_argument("--steps", type=int, default=20_000)
     args = parser.parse_args(argv)
-    benchmark_path = REPO / "report/results/benchmark_cpu.json"
-    benchmark = json.loads(benchmark_path.read_text()) if benchmark_path.exists() else {"rows": []}
-    Study.in_repo(REPO).run(args.policies, args.steps, benchmark)
+    Study.in_repo(REPO).run(args.policies, args.steps)
 
 
 if __name__ == "__main__":

@@ -215,7 +215,7 @@ def test_a_reflow_run_of_diffusions_pairs_draws_them_from_the_shipped_ddpm_check
     assert not any(flag.startswith("--policy.pretrained_path") for flag in flags)
     calls = []
     pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append(run)
-    pusht_study.run(["flow_unet_reflow_ddpm"], 20_000, {"rows": []})
+    pusht_study.run(["flow_unet_reflow_ddpm"], 20_000)
     assert calls == ["flow_unet_reflow_ddpm"]  # diffusion is not trained again
 
 
@@ -246,7 +246,7 @@ def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_s
 def test_the_runner_trains_a_reflow_runs_teacher_before_it(pusht_study, policies, expected):
     calls = []
     pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
-    pusht_study.run(policies, 20_000, {"rows": []})
+    pusht_study.run(policies, 20_000)
     teachers = {"flow_unet": 15_000, "flow_unet_seed1001": 15_000}  # trained even where their results all exist
     assert calls == [(run, 5_000 if "warm" in run else 20_000, teachers.get(run)) for run in expected]
 
@@ -303,7 +303,7 @@ def test_a_run_built_on_other_study_runs_names_their_final_checkpoints_and_has_t
     assert run_steps("consistency_unet_ddpm_times_from_teacher10000", 20_000, {"rows": []}) == 10_000
     calls = []
     pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
-    pusht_study.run(["consistency_unet_ddpm_times"], 20_000, {"rows": []})
+    pusht_study.run(["consistency_unet_ddpm_times"], 20_000)
     assert calls == [
         ("flow_unet_ddpm_times", 20_000, 20_000),
         ("flow_unet_reflow_warm_ddpm_times", 5_000, 5_000),
@@ -312,7 +312,7 @@ def test_a_run_built_on_other_study_runs_names_their_final_checkpoints_and_has_t
     teacher.mkdir(parents=True)
     student.mkdir(parents=True)
     calls.clear()
-    pusht_study.run(["consistency_unet_ddpm_times"], 20_000, {"rows": []})
+    pusht_study.run(["consistency_unet_ddpm_times"], 20_000)
     assert calls == [("consistency_unet_ddpm_times", 2_000, None)]
 
 
@@ -329,7 +329,7 @@ def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where
         assert pusht_study.trained_checkpoint(teacher, step) == pusht_study.checkpoint(teacher, step)
     calls = []
     pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append(run)
-    pusht_study.run(["flow_unet_reflow"], 20_000, {"rows": []})
+    pusht_study.run(["flow_unet_reflow"], 20_000)
     assert calls == ["flow_unet_reflow"]  # its teacher is not trained again
     own = pusht_study.checkpoint("flow_unet", 20_000)
     own.mkdir(parents=True)
@@ -592,6 +592,65 @@ def test_a_distilled_run_counts_the_training_of_the_runs_it_builds_on(tmp_path):
     # started from its teacher's weights: the teacher up to its checkpoint is all it inherits
     assert inherited(tmp_path, "consistency_unet_ddpm_times_from_teacher") == {"steps": 15_000, "wall_s": 40.0}
     assert inherited(tmp_path, "consistency_unet_ddpm_times_from_teacher10000") == {"steps": 10_000, "wall_s": 25.0}
+
+
+def test_a_run_counts_a_warm_started_checkpoint_along_its_training_and_a_chain_of_runs_in_full(tmp_path, monkeypatch):
+    """A checkpoint along a warm-started reflow run's training carries its pairs and its teacher's steps; a run
+    that builds on a distilled run also counts what that one builds on (the consistency student's 27,000)."""
+    warm_start = {"run": "flow_unet_ddpm_times", "steps": 15_000, "wall_s": 40.0}
+    runs = {
+        "flow_unet_ddpm_times": {"steps_done": 20_000, "wall_s": 55.0, "segments": []},
+        "flow_unet_reflow_warm_ddpm_times": {
+            "steps_done": 5_000,
+            "wall_s": 18.0,
+            "segments": [{"to_step": 2_500, "wall_s": 7.0}, {"to_step": 5_000, "wall_s": 8.0}],
+            "reflow_pairs": {"wall_s": 3.0},
+            "warm_start": warm_start,
+        },
+        "consistency_unet_ddpm_times": {"steps_done": 2_000, "wall_s": 6.0},
+    }
+    for run, info in runs.items():
+        (tmp_path / f"train_{run}.json").write_text(json.dumps(info))
+    monkeypatch.setitem(
+        settings.TRAININGS, "along", ("consistency_unet", {"teacher_path": "{flow_unet_reflow_warm_ddpm_times@2500}"})
+    )
+    assert inherited(tmp_path, "along") == {"steps": 17_500, "wall_s": 50.0}
+    monkeypatch.setitem(
+        settings.TRAININGS, "deep", ("consistency_unet", {"teacher_path": "{consistency_unet_ddpm_times}"})
+    )
+    assert inherited(tmp_path, "deep") == {"steps": 27_000, "wall_s": 79.0}
+
+
+def test_the_runner_trains_each_missing_checkpoint_down_a_chain_of_runs_first(pusht_study, monkeypatch):
+    """A run distilled from the within-budget consistency student, on a machine with none of the chain: that
+    student's teacher and first weights (and the first weights' reflow teacher) are trained first, each only as
+    far as the next one needs."""
+    source = "{consistency_unet_ddpm_times_equal_budget}"
+    monkeypatch.setitem(settings.TRAININGS, "deep", ("consistency_unet", {"teacher_path": source}))
+    monkeypatch.setitem(settings.SETTINGS, "deep_k1", ("deep", {}))
+    calls = []
+    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
+    pusht_study.run(["deep"], 20_000)
+    assert calls == [
+        ("flow_unet_ddpm_times", 20_000, 15_000),
+        ("flow_unet_reflow_warm_ddpm_times_steps3000", 3_000, 3_000),
+        ("consistency_unet_ddpm_times_equal_budget", 2_000, 2_000),
+        ("deep", 20_000, None),
+    ]
+
+
+def test_a_run_named_by_its_final_checkpoint_takes_its_steps_from_the_studys_benchmark(pusht_study, monkeypatch):
+    """An equal-wall-time run's last step comes from the benchmark's step times: its checkpoint there is the
+    teacher of a run that names it; without those times the command is refused, not built on a wrong step."""
+    monkeypatch.setitem(
+        settings.TRAININGS, "wall", ("consistency_unet", {"teacher_path": "{meanflow_unet_equal_wall}"})
+    )
+    with pytest.raises(ValueError, match="benchmark_policies"):
+        pusht_study.trainer_command("wall", 2_000, 20_000)
+    rows = [{"setting": "diffusion_ddpm100", "train_step_s": 0.2}, {"setting": "meanflow_unet_k1", "train_step_s": 0.4}]
+    pusht_study.benchmark = {"rows": rows}
+    flags = pusht_study.trainer_command("wall", 2_000, 20_000)
+    assert f"--policy.teacher_path={pusht_study.checkpoint('meanflow_unet_equal_wall', 10_000)}" in flags
 
 
 def test_the_benchmark_times_the_chunks_drawn_right_after_a_stall_with_all_their_candidates():

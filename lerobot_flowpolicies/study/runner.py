@@ -29,7 +29,7 @@ import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot_flowpolicies.study import settings
@@ -96,20 +96,25 @@ def uses_reflow_pairs(run: str) -> bool:
 @dataclass
 class Study:
     """The study on one checkout: `repo` (configs, git revision), `work` (checkpoints, logs), `results` and
-    `gifs` (what is committed); `bin` holds the console scripts; the runner polls every `poll_s` seconds."""
+    `gifs` (what is committed); `benchmark` the step times that size equal-wall-time runs (`settings.run_steps`);
+    `bin` holds the console scripts; the runner polls every `poll_s` seconds."""
 
     repo: Path
     work: Path
     results: Path
     gifs: Path
+    benchmark: dict = field(default_factory=lambda: {"rows": []})
     bin: Path = Path(sys.executable).parent
     poll_s: float = 10.0
     pause_poll_s: float = 5.0
 
     @classmethod
     def in_repo(cls, repo: Path) -> "Study":
-        """The layout of the repository: outputs/pusht_study, report/results/pusht, report/gifs."""
-        return cls(repo, repo / "outputs/pusht_study", repo / "report/results/pusht", repo / "report/gifs")
+        """The layout of the repository: outputs/pusht_study, report/results/pusht, report/gifs, and the benchmark
+        report/results/benchmark_cpu.json where it exists."""
+        benchmark = repo / "report/results/benchmark_cpu.json"
+        rows = json.loads(benchmark.read_text()) if benchmark.exists() else {"rows": []}
+        return cls(repo, repo / "outputs/pusht_study", repo / "report/results/pusht", repo / "report/gifs", rows)
 
     def __post_init__(self):
         self.machine = describe_machine()
@@ -270,6 +275,24 @@ class Study:
         for step, n_episodes, setting in sorted(points, key=lambda p: (p[1] == LARGE_EVAL_EPISODES, p[0])):
             self.evaluate(setting, step, n_episodes, final=step == steps and n_episodes != LARGE_EVAL_EPISODES)
 
+    def input_checkpoints(self, run: str, budget: int) -> dict[str, tuple[str, int]]:
+        """Each config field of `run` that names another study run's checkpoint (`study_inputs`) -> (that run, the
+        step of the checkpoint: the one named, else that run's last, `settings.run_steps`)."""
+        return {
+            field: (source, run_steps(source, budget, self.benchmark) if step is None else step)
+            for field, (source, step) in study_inputs(run).items()
+        }
+
+    def missing_inputs(self, run: str, budget: int) -> list[tuple[str, int]]:
+        """(run, step) of each checkpoint that training `run` needs and this machine lacks (`trained_checkpoint`):
+        those its config names, and its reflow teacher's where its pairs are still to be drawn."""
+        needed = list(self.input_checkpoints(run, budget).values())
+        if uses_reflow_pairs(run) and self.saved_step(run) == 0:
+            teacher, step = reflow_source(run, budget)
+            if not self.reflow_pairs(teacher, step).exists():
+                needed.append((teacher, step))
+        return [(source, step) for source, step in needed if not self.trained_checkpoint(source, step).is_dir()]
+
     def trainer_command(self, run: str, steps: int, budget: int) -> list[str]:
         """The study trainer's command for `run`: resume from its last checkpoint, or else start afresh in an
         emptied output folder, first drawing the reflow pairs if the run trains on them and they are missing."""
@@ -293,8 +316,8 @@ class Study:
                 self.record_start(run, teacher, step)
         policy_type, overrides = TRAININGS[run]
         checkpoints = {
-            field: self.trained_checkpoint(source, run_steps(source, budget, {}) if step is None else step)
-            for field, (source, step) in study_inputs(run).items()
+            field: self.trained_checkpoint(source, step)
+            for field, (source, step) in self.input_checkpoints(run, budget).items()
         }
         return [
             *trainer,
@@ -429,36 +452,26 @@ class Study:
                 result["gifs"].append(str(gif.relative_to(self.repo)))
         write_result(path, result)
 
-    def run(self, runs: list[str], budget: int, benchmark: dict) -> None:
-        """Train and evaluate `runs` in order, with `budget` steps each (`settings.run_steps`, from `benchmark`'s
-        step times for equal-wall-time runs); a reflow run whose teacher's checkpoint is missing gets its teacher
-        trained first, and so does a run whose checkpoint another run's config names (`study_inputs`)."""
+    def run(self, runs: list[str], budget: int) -> None:
+        """Train and evaluate `runs` in order, with `budget` steps each (`settings.run_steps`); a run whose
+        training needs a checkpoint this machine lacks (`missing_inputs`: a teacher, first weights, the checkpoint
+        that draws its reflow pairs) gets that run trained first, and so on down the chain."""
         runs = list(runs)
-        steps = {run: run_steps(run, budget, benchmark) for run in runs}
-        teachers: dict[str, int] = {}  # teacher run -> the latest step of it a student needs
-
-        def train_first(teacher: str, step: int, run: str) -> None:
-            teachers[teacher] = max(step, teachers.get(teacher, 0))
-            if teacher in runs and runs.index(teacher) > runs.index(run):
-                runs.remove(teacher)
-            if teacher not in runs:
-                runs.insert(runs.index(run), teacher)
-                steps[teacher] = run_steps(teacher, budget, benchmark)
-
-        for run in list(runs):
-            for source, step in study_inputs(run).values():
-                step = run_steps(source, budget, benchmark) if step is None else step
-                if self.needs_training(run, steps[run]) and not self.trained_checkpoint(source, step).is_dir():
-                    train_first(source, step, run)
-        for run in [run for run in runs if uses_reflow_pairs(run)]:
-            teacher, step = reflow_source(run, budget)
-            if (
-                (self.needs_training(run, steps[run]) or run in teachers)
-                and self.saved_step(run) == 0
-                and not self.reflow_pairs(teacher, step).exists()
-                and not self.trained_checkpoint(teacher, step).is_dir()
-            ):
-                train_first(teacher, step, run)
+        steps = {run: run_steps(run, budget, self.benchmark) for run in runs}
+        teachers: dict[str, int] = {}  # run trained for another -> the latest step of it that one needs
+        pending = list(runs)
+        while pending:
+            run = pending.pop(0)
+            if not (self.needs_training(run, steps[run]) or run in teachers):
+                continue
+            for source, step in self.missing_inputs(run, budget):
+                teachers[source] = max(step, teachers.get(source, 0))
+                if source in runs and runs.index(source) > runs.index(run):
+                    runs.remove(source)
+                if source not in runs:
+                    runs.insert(runs.index(run), source)
+                    steps[source] = run_steps(source, budget, self.benchmark)
+                pending.append(source)
         for run in runs:
             if self.results_missing(run, steps[run]) or run in teachers:
                 self.train_and_evaluate(run, steps[run], budget, teacher_step=teachers.get(run))

@@ -171,29 +171,35 @@ def paired_row(setting: str, result: dict, reference: dict) -> str:
 
 def inherited(results_dir: Path, training_run: str) -> dict:
     """The training steps and wall time a run builds on, from `results_dir`/train_<run>.json files: a
-    warm-started run's teacher's (its warm_start), and the own training and warm start of each run whose
-    checkpoint it builds on (`settings.builds_on`; up to that checkpoint); a run reached twice counts once, with
-    the most steps of it used (the warm student's 15,000 teacher steps are within the teacher's 20,000)."""
+    warm-started run's teacher's (its warm_start), and the own training (up to the checkpoint used), reflow pairs
+    and warm start of each run whose checkpoint it builds on (`settings.builds_on`), and so on down the chain; a
+    run reached twice counts once, with the most steps of it used (the warm student's 15,000 teacher steps are
+    within the teacher's 20,000)."""
     used: dict[str, tuple[int, float]] = {}  # run -> (steps, wall_s)
 
     def use(run: str, steps: int, wall_s: float) -> None:
         if steps > used.get(run, (0, 0.0))[0]:
             used[run] = (steps, wall_s)
 
-    def use_warm_start(info: dict) -> None:
+    def use_start(info: dict) -> None:
         if "warm_start" in info:
             warm = info["warm_start"]
             use(warm["run"], warm["steps"], warm["wall_s"])
 
+    def use_sources(run: str) -> None:
+        for source, step in builds_on(run):
+            info = json.loads((results_dir / f"train_{source}.json").read_text())
+            if step is None:
+                use(source, info["steps_done"], info["wall_s"])
+            else:  # a checkpoint along its training: the segments up to it, after its pairs were drawn
+                wall = sum(s["wall_s"] for s in info["segments"] if s["to_step"] <= step)
+                use(source, step, wall + info.get("reflow_pairs", {}).get("wall_s", 0.0))
+            use_start(info)
+            use_sources(source)
+
     path = results_dir / f"train_{training_run}.json"
-    use_warm_start(json.loads(path.read_text()) if path.exists() else {})
-    for run, step in builds_on(training_run):
-        info = json.loads((results_dir / f"train_{run}.json").read_text())
-        if step is None:
-            use(run, info["steps_done"], info["wall_s"])
-            use_warm_start(info)
-        else:  # a checkpoint along its training: the segments up to it
-            use(run, step, sum(s["wall_s"] for s in info["segments"] if s["to_step"] <= step))
+    use_start(json.loads(path.read_text()) if path.exists() else {})
+    use_sources(training_run)
     return {"steps": sum(steps for steps, _ in used.values()), "wall_s": sum(wall for _, wall in used.values())}
 
 
