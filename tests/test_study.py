@@ -251,6 +251,14 @@ def test_the_runner_trains_a_reflow_runs_teacher_before_it(pusht_study, policies
     assert calls == [(run, 5_000 if "warm" in run else 20_000, teachers.get(run)) for run in expected]
 
 
+def test_a_warm_student_whose_pairs_exist_still_has_the_teacher_checkpoint_it_starts_from_trained_first(pusht_study):
+    pusht_study.reflow_pairs("flow_unet", 15_000).touch()  # drawn, but the 15,000-step weights are gone
+    calls = []
+    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
+    pusht_study.run(["flow_unet_reflow_warm"], 20_000)
+    assert calls == [("flow_unet", 20_000, 15_000), ("flow_unet_reflow_warm", 5_000, None)]
+
+
 def test_a_teacher_whose_results_all_exist_is_trained_only_up_to_the_checkpoint_its_student_needs(
     pusht_study, monkeypatch
 ):
@@ -316,10 +324,16 @@ def test_a_run_built_on_other_study_runs_names_their_final_checkpoints_and_has_t
     assert calls == [("consistency_unet_ddpm_times", 2_000, None)]
 
 
-def test_a_config_naming_no_study_run_is_refused(monkeypatch):
+def test_a_config_naming_no_study_run_or_a_run_built_on_it_is_refused(monkeypatch):
     monkeypatch.setitem(settings.TRAININGS, "bad", ("consistency_unet", {"teacher_path": "{flow_unet_ddpm_time}"}))
     with pytest.raises(ValueError, match="no run flow_unet_ddpm_time"):
         settings.study_inputs("bad")
+    monkeypatch.setitem(settings.TRAININGS, "a", ("consistency_unet", {"teacher_path": "{b}"}))
+    monkeypatch.setitem(settings.TRAININGS, "b", ("consistency_unet", {"teacher_path": "{c@500}"}))
+    monkeypatch.setitem(settings.TRAININGS, "c", ("consistency_unet", {"student_init_path": "{a}"}))
+    with pytest.raises(ValueError, match="c's config names a, which is built on c"):
+        settings.check_chain("a")
+    settings.check_chain("consistency_unet_ddpm_times_equal_budget")  # a chain without a loop
 
 
 def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where_the_studys_own_is_gone(pusht_study):
@@ -623,8 +637,8 @@ def test_a_run_counts_a_warm_started_checkpoint_along_its_training_and_a_chain_o
 
 def test_the_runner_trains_each_missing_checkpoint_down_a_chain_of_runs_first(pusht_study, monkeypatch):
     """A run distilled from the within-budget consistency student, on a machine with none of the chain: that
-    student's teacher and first weights (and the first weights' reflow teacher) are trained first, each only as
-    far as the next one needs."""
+    student's teacher and first weights (and the first weights' reflow teacher) are trained first, each told the
+    checkpoint the next one needs."""
     source = "{consistency_unet_ddpm_times_equal_budget}"
     monkeypatch.setitem(settings.TRAININGS, "deep", ("consistency_unet", {"teacher_path": source}))
     monkeypatch.setitem(settings.SETTINGS, "deep_k1", ("deep", {}))

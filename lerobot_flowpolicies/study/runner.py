@@ -112,9 +112,9 @@ class Study:
     def in_repo(cls, repo: Path) -> "Study":
         """The layout of the repository: outputs/pusht_study, report/results/pusht, report/gifs, and the benchmark
         report/results/benchmark_cpu.json where it exists."""
-        benchmark = repo / "report/results/benchmark_cpu.json"
-        rows = json.loads(benchmark.read_text()) if benchmark.exists() else {"rows": []}
-        return cls(repo, repo / "outputs/pusht_study", repo / "report/results/pusht", repo / "report/gifs", rows)
+        path = repo / "report/results/benchmark_cpu.json"
+        benchmark = json.loads(path.read_text()) if path.exists() else {"rows": []}
+        return cls(repo, repo / "outputs/pusht_study", repo / "report/results/pusht", repo / "report/gifs", benchmark)
 
     def __post_init__(self):
         self.machine = describe_machine()
@@ -285,11 +285,12 @@ class Study:
 
     def missing_inputs(self, run: str, budget: int) -> list[tuple[str, int]]:
         """(run, step) of each checkpoint that training `run` needs and this machine lacks (`trained_checkpoint`):
-        those its config names, and its reflow teacher's where its pairs are still to be drawn."""
+        those its config names, and, before its first step, its reflow teacher's where its pairs are still to be
+        drawn or it starts from the teacher's weights."""
         needed = list(self.input_checkpoints(run, budget).values())
         if uses_reflow_pairs(run) and self.saved_step(run) == 0:
             teacher, step = reflow_source(run, budget)
-            if not self.reflow_pairs(teacher, step).exists():
+            if not self.reflow_pairs(teacher, step).exists() or settings.warm_started(run):
                 needed.append((teacher, step))
         return [(source, step) for source, step in needed if not self.trained_checkpoint(source, step).is_dir()]
 
@@ -386,9 +387,9 @@ class Study:
 
     def train_and_evaluate(self, run: str, steps: int, budget: int, teacher_step: int | None = None) -> None:
         """Train `run` to `steps` unless its final checkpoint exists or every missing result can be evaluated
-        from a shipped checkpoint, then evaluate whatever is still missing. A reflow run's teacher
-        (`teacher_step`: the step of the checkpoint its student needs) is trained even where no result is
-        missing, then only up to that step. `budget` is the study's step budget."""
+        from a shipped checkpoint, then evaluate whatever is still missing. A run whose checkpoint another run
+        needs (`teacher_step`: the step of that checkpoint) is trained even where no result is missing, then only
+        up to that step. `budget` is the study's step budget."""
         missing = self.needs_training(run, steps)
         if not self.checkpoint(run, steps).is_dir() and (teacher_step is not None or missing):
             self.train(run, steps, budget, stop_at=None if missing else teacher_step)

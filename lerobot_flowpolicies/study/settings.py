@@ -492,7 +492,8 @@ REFERENCE = "diffusion_ddpm100"  # what the paired tables compare every setting 
 # every run trains with TRAINING_SEED; the runs and settings of SEEDED repeat with each of EXTRA_SEEDS
 # (`seeded`): DDPM-100, the one-call finalists, flow_unet's own network chained with candidates after a stall and
 # the warm-started student (with a teacher of the same seed), flow at DDPM's times at ten calls, its warm student
-# with the shipped student's options and the consistency student of both at its screen's best one-call setting
+# with the shipped student's options, the consistency student of both at its screen's best one-call setting and the
+# consistency student from the teacher's own weights within the budget at the setting chosen before its screen
 TRAINING_SEED = 1000
 EXTRA_SEEDS = (1001, 1002)
 TRAINING_SEEDS = (TRAINING_SEED, *EXTRA_SEEDS)
@@ -514,6 +515,9 @@ SEEDED = {
         "flow_unet_reflow_warm_ddpm_times_k1_temperature0.5_chained0.25_stall0.08_stallcandidates16",
     ),
     "consistency_unet_ddpm_times": ("consistency_unet_ddpm_times_k1_chained0.75_stall0.08_stallcandidates16",),
+    "consistency_unet_ddpm_times_from_teacher": (
+        "consistency_unet_ddpm_times_from_teacher_k1_chained0.75_stall0.08_stallcandidates16",
+    ),
 }
 
 
@@ -676,5 +680,14 @@ def run_steps(run: str, budget: int, benchmark: dict) -> int:
     return round(budget * step_s[reference] / step_s[own] / 100) * 100
 
 
-for _run in TRAININGS:  # every "{<run>}" names a study run, of each seed the run is trained with
-    study_inputs(_run)
+def check_chain(run: str, below: tuple[str, ...] = ()) -> None:
+    """Raise ValueError where the checkpoints `run`'s config names (`study_inputs`), theirs, and so on, lead back
+    to `run` or to a run in `below` (the runs that named it)."""
+    for source, _ in study_inputs(run).values():
+        if source in (*below, run):
+            raise ValueError(f"{run}'s config names {source}, which is built on {run}")
+        check_chain(source, (*below, run))
+
+
+for _run in TRAININGS:  # every "{<run>}" names a study run, of each seed the run is trained with, in no loop
+    check_chain(_run)

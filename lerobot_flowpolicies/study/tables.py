@@ -172,9 +172,10 @@ def paired_row(setting: str, result: dict, reference: dict) -> str:
 def inherited(results_dir: Path, training_run: str) -> dict:
     """The training steps and wall time a run builds on, from `results_dir`/train_<run>.json files: a
     warm-started run's teacher's (its warm_start), and the own training (up to the checkpoint used), reflow pairs
-    and warm start of each run whose checkpoint it builds on (`settings.builds_on`), and so on down the chain; a
-    run reached twice counts once, with the most steps of it used (the warm student's 15,000 teacher steps are
-    within the teacher's 20,000)."""
+    and warm start of each run whose checkpoint it builds on (`settings.builds_on`), and so on down the chain of
+    checkpoints the configs name (a warm start's teacher counted as its record has it); a run reached twice counts
+    once, with the most steps of it used (the warm student's 15,000 teacher steps are within the teacher's
+    20,000)."""
     used: dict[str, tuple[int, float]] = {}  # run -> (steps, wall_s)
 
     def use(run: str, steps: int, wall_s: float) -> None:
