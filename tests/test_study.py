@@ -140,6 +140,15 @@ def pusht_study(tmp_path):
     return Study(repo, tmp_path, tmp_path / "results", tmp_path / "gifs", poll_s=0.01, pause_poll_s=0.01)
 
 
+def planned(study, policies: list[str]) -> list[tuple[str, int, int | None]]:
+    """(run, steps, teacher_step) of each run `study.run(policies, 20_000)` trains and evaluates, in order, none of
+    it carried out."""
+    calls = []
+    study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
+    study.run(policies, 20_000)
+    return calls
+
+
 def train_fake(study, steps: tuple[int, ...], exit_code: int = 0) -> list[tuple[int, int, float]]:
     """Run the fake trainer under the study runner; the segments it yields."""
     cmd = [sys.executable, "-c", FAKE_TRAINER, str(study.work / "run"), ",".join(map(str, steps)), str(exit_code)]
@@ -213,10 +222,8 @@ def test_a_reflow_run_of_diffusions_pairs_draws_them_from_the_shipped_ddpm_check
     pairs = pusht_study.work / "reflow_pairs_diffusion_020000.safetensors"
     assert f"--policy.reflow_pairs_path={pairs}" in flags and "--policy.type=flow_unet" in flags
     assert not any(flag.startswith("--policy.pretrained_path") for flag in flags)
-    calls = []
-    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append(run)
-    pusht_study.run(["flow_unet_reflow_ddpm"], 20_000)
-    assert calls == ["flow_unet_reflow_ddpm"]  # diffusion is not trained again
+    trained = [run for run, _, _ in planned(pusht_study, ["flow_unet_reflow_ddpm"])]
+    assert trained == ["flow_unet_reflow_ddpm"]  # diffusion is not trained again
 
 
 def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_seed(pusht_study):
@@ -244,19 +251,17 @@ def test_an_extra_seed_run_repeats_its_run_with_its_seed_and_a_teacher_of_that_s
     ],
 )
 def test_the_runner_trains_a_reflow_runs_teacher_before_it(pusht_study, policies, expected):
-    calls = []
-    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
-    pusht_study.run(policies, 20_000)
+    calls = planned(pusht_study, policies)
     teachers = {"flow_unet": 15_000, "flow_unet_seed1001": 15_000}  # trained even where their results all exist
     assert calls == [(run, 5_000 if "warm" in run else 20_000, teachers.get(run)) for run in expected]
 
 
 def test_a_warm_student_whose_pairs_exist_still_has_the_teacher_checkpoint_it_starts_from_trained_first(pusht_study):
     pusht_study.reflow_pairs("flow_unet", 15_000).touch()  # drawn, but the 15,000-step weights are gone
-    calls = []
-    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
-    pusht_study.run(["flow_unet_reflow_warm"], 20_000)
-    assert calls == [("flow_unet", 20_000, 15_000), ("flow_unet_reflow_warm", 5_000, None)]
+    assert planned(pusht_study, ["flow_unet_reflow_warm"]) == [
+        ("flow_unet", 20_000, 15_000),
+        ("flow_unet_reflow_warm", 5_000, None),
+    ]
 
 
 def test_a_teacher_whose_results_all_exist_is_trained_only_up_to_the_checkpoint_its_student_needs(
@@ -309,19 +314,14 @@ def test_a_run_built_on_other_study_runs_names_their_final_checkpoints_and_has_t
     split = pusht_study.trainer_command("consistency_unet_ddpm_times_from_teacher10000", 10_000, 20_000)
     assert f"--policy.teacher_path={pusht_study.checkpoint('flow_unet_ddpm_times', 10_000)}" in split
     assert run_steps("consistency_unet_ddpm_times_from_teacher10000", 20_000, {"rows": []}) == 10_000
-    calls = []
-    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
-    pusht_study.run(["consistency_unet_ddpm_times"], 20_000)
-    assert calls == [
+    assert planned(pusht_study, ["consistency_unet_ddpm_times"]) == [
         ("flow_unet_ddpm_times", 20_000, 20_000),
         ("flow_unet_reflow_warm_ddpm_times", 5_000, 5_000),
         ("consistency_unet_ddpm_times", 2_000, None),
     ]
     teacher.mkdir(parents=True)
     student.mkdir(parents=True)
-    calls.clear()
-    pusht_study.run(["consistency_unet_ddpm_times"], 20_000)
-    assert calls == [("consistency_unet_ddpm_times", 2_000, None)]
+    assert planned(pusht_study, ["consistency_unet_ddpm_times"]) == [("consistency_unet_ddpm_times", 2_000, None)]
 
 
 def test_a_config_naming_no_study_run_or_a_run_built_on_it_is_refused(monkeypatch):
@@ -341,10 +341,7 @@ def test_a_reflow_teacher_is_the_shipped_copy_of_its_runs_final_checkpoint_where
     assert pusht_study.trained_checkpoint("flow_unet", 20_000) == shipped
     for teacher, step in [("flow_unet", 15_000), ("flow_unet_seed1001", 20_000)]:  # not what was shipped
         assert pusht_study.trained_checkpoint(teacher, step) == pusht_study.checkpoint(teacher, step)
-    calls = []
-    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append(run)
-    pusht_study.run(["flow_unet_reflow"], 20_000)
-    assert calls == ["flow_unet_reflow"]  # its teacher is not trained again
+    assert [run for run, _, _ in planned(pusht_study, ["flow_unet_reflow"])] == ["flow_unet_reflow"]  # not its teacher
     own = pusht_study.checkpoint("flow_unet", 20_000)
     own.mkdir(parents=True)
     assert pusht_study.trained_checkpoint("flow_unet", 20_000) == own
@@ -642,10 +639,7 @@ def test_the_runner_trains_each_missing_checkpoint_down_a_chain_of_runs_first(pu
     source = "{consistency_unet_ddpm_times_equal_budget}"
     monkeypatch.setitem(settings.TRAININGS, "deep", ("consistency_unet", {"teacher_path": source}))
     monkeypatch.setitem(settings.SETTINGS, "deep_k1", ("deep", {}))
-    calls = []
-    pusht_study.train_and_evaluate = lambda run, steps, budget, teacher_step: calls.append((run, steps, teacher_step))
-    pusht_study.run(["deep"], 20_000)
-    assert calls == [
+    assert planned(pusht_study, ["deep"]) == [
         ("flow_unet_ddpm_times", 20_000, 15_000),
         ("flow_unet_reflow_warm_ddpm_times_steps3000", 3_000, 3_000),
         ("consistency_unet_ddpm_times_equal_budget", 2_000, 2_000),
