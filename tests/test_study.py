@@ -123,7 +123,7 @@ import sys, time
 from pathlib import Path
 out, steps, code = Path(sys.argv[1]), [int(s) for s in sys.argv[2].split(",")], int(sys.argv[3])
 for step in steps:
-    (out / "checkpoints" / f"{step:06d}").mkdir(parents=True)
+    (out / "checkpoints" / f"{step:06d}" / "pretrained_model").mkdir(parents=True)
     (out / "checkpoints" / "last.tmp").symlink_to(f"{step:06d}")
     (out / "checkpoints" / "last.tmp").replace(out / "checkpoints" / "last")
     deadline = time.monotonic() + 30
@@ -262,6 +262,13 @@ def test_a_warm_student_whose_pairs_exist_still_has_the_teacher_checkpoint_it_st
         ("flow_unet", 20_000, 15_000),
         ("flow_unet_reflow_warm", 5_000, None),
     ]
+
+
+def test_the_study_stops_where_a_checkpoint_another_run_needs_is_gone_and_its_run_trained_past_it(pusht_study):
+    pusht_study.checkpoint("flow_unet_ddpm_times", 20_000).mkdir(parents=True)  # but not the 15,000-step one
+    pusht_study.evaluate_ready = lambda run, steps: pytest.fail("evaluated before the check")
+    with pytest.raises(SystemExit, match="flow_unet_ddpm_times has no checkpoint at step 15000"):
+        pusht_study.run(["consistency_unet_ddpm_times_from_teacher"], 20_000)
 
 
 def test_a_teacher_whose_results_all_exist_is_trained_only_up_to_the_checkpoint_its_student_needs(

@@ -389,10 +389,16 @@ class Study:
         """Train `run` to `steps` unless its final checkpoint exists or every missing result can be evaluated
         from a shipped checkpoint, then evaluate whatever is still missing. A run whose checkpoint another run
         needs (`teacher_step`: the step of that checkpoint) is trained even where no result is missing, then only
-        up to that step. `budget` is the study's step budget."""
+        up to that step; if that checkpoint is still missing (its run trained past it, which lerobot-train cannot
+        resume back to), the study stops and says so. `budget` is the study's step budget."""
         missing = self.needs_training(run, steps)
         if not self.checkpoint(run, steps).is_dir() and (teacher_step is not None or missing):
             self.train(run, steps, budget, stop_at=None if missing else teacher_step)
+        if teacher_step is not None and not self.trained_checkpoint(run, teacher_step).is_dir():
+            raise SystemExit(
+                f"{run} has no checkpoint at step {teacher_step}, which another run needs, and its training is past "
+                f"it: remove {self.work / run} to train it again"
+            )
         self.evaluate_ready(run, steps)
 
     def setting_checkpoint(self, setting: str, step: int) -> tuple[Path, dict]:
