@@ -27,7 +27,14 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from lerobot_flowpolicies.study.settings import LARGE_EVAL_EPISODES, LARGE_EVAL_PREFIX, REFERENCE, SETTINGS, nfe
+from lerobot_flowpolicies.study.settings import (
+    LARGE_EVAL_EPISODES,
+    LARGE_EVAL_PREFIX,
+    REFERENCE,
+    SETTINGS,
+    nfe,
+    read_benchmark,
+)
 from lerobot_flowpolicies.study.tables import (
     DETAILS_ONLY_HELD_OUT,
     FAR_OFF,
@@ -56,11 +63,7 @@ DOCS = (REPO / "report/report.md", REPO / "report/details.md")  # each table goe
 
 
 def main() -> None:
-    bench = (
-        json.loads((REPO / "report/results/benchmark_cpu.json").read_text())
-        if (REPO / "report/results/benchmark_cpu.json").exists()
-        else {"rows": []}
-    )
+    bench = read_benchmark(REPO)
     latency = {r["setting"]: r for r in bench["rows"]}
     settings = [s for s in SETTINGS if (RESULTS / s).is_dir()]  # in the protocol's order
     lines = [

@@ -110,11 +110,15 @@ class Study:
 
     @classmethod
     def in_repo(cls, repo: Path) -> "Study":
-        """The layout of the repository: outputs/pusht_study, report/results/pusht, report/gifs, and the benchmark
-        report/results/benchmark_cpu.json where it exists."""
-        path = repo / "report/results/benchmark_cpu.json"
-        benchmark = json.loads(path.read_text()) if path.exists() else {"rows": []}
-        return cls(repo, repo / "outputs/pusht_study", repo / "report/results/pusht", repo / "report/gifs", benchmark)
+        """The layout of the repository: outputs/pusht_study, report/results/pusht, report/gifs, and its benchmark
+        (`settings.read_benchmark`)."""
+        return cls(
+            repo,
+            repo / "outputs/pusht_study",
+            repo / "report/results/pusht",
+            repo / "report/gifs",
+            settings.read_benchmark(repo),
+        )
 
     def __post_init__(self):
         self.machine = describe_machine()
@@ -275,11 +279,16 @@ class Study:
         for step, n_episodes, setting in sorted(points, key=lambda p: (p[1] == LARGE_EVAL_EPISODES, p[0])):
             self.evaluate(setting, step, n_episodes, final=step == steps and n_episodes != LARGE_EVAL_EPISODES)
 
+    def steps_of(self, run: str, budget: int) -> int:
+        """The training steps of `run` in a study of `budget` steps (`settings.run_steps`, from this study's
+        benchmark)."""
+        return run_steps(run, budget, self.benchmark)
+
     def input_checkpoints(self, run: str, budget: int) -> dict[str, tuple[str, int]]:
         """Each config field of `run` that names another study run's checkpoint (`study_inputs`) -> (that run, the
-        step of the checkpoint: the one named, else that run's last, `settings.run_steps`)."""
+        step of the checkpoint: the one named, else that run's last, `steps_of`)."""
         return {
-            field: (source, run_steps(source, budget, self.benchmark) if step is None else step)
+            field: (source, self.steps_of(source, budget) if step is None else step)
             for field, (source, step) in study_inputs(run).items()
         }
 
@@ -460,16 +469,15 @@ class Study:
         write_result(path, result)
 
     def run(self, runs: list[str], budget: int) -> None:
-        """Train and evaluate `runs` in order, with `budget` steps each (`settings.run_steps`); a run whose
+        """Train and evaluate `runs` in order, with `budget` steps each (`steps_of`); a run whose
         training needs a checkpoint this machine lacks (`missing_inputs`: a teacher, first weights, the checkpoint
         that draws its reflow pairs) gets that run trained first, and so on down the chain."""
         runs = list(runs)
-        steps = {run: run_steps(run, budget, self.benchmark) for run in runs}
         teachers: dict[str, int] = {}  # run trained for another -> the latest step of it that one needs
         pending = list(runs)
         while pending:
             run = pending.pop(0)
-            if not (self.needs_training(run, steps[run]) or run in teachers):
+            if not (self.needs_training(run, self.steps_of(run, budget)) or run in teachers):
                 continue
             for source, step in self.missing_inputs(run, budget):
                 teachers[source] = max(step, teachers.get(source, 0))
@@ -477,8 +485,8 @@ class Study:
                     runs.remove(source)
                 if source not in runs:
                     runs.insert(runs.index(run), source)
-                    steps[source] = run_steps(source, budget, self.benchmark)
                 pending.append(source)
         for run in runs:
-            if self.results_missing(run, steps[run]) or run in teachers:
-                self.train_and_evaluate(run, steps[run], budget, teacher_step=teachers.get(run))
+            steps = self.steps_of(run, budget)
+            if self.results_missing(run, steps) or run in teachers:
+                self.train_and_evaluate(run, steps, budget, teacher_step=teachers.get(run))

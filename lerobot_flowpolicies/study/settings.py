@@ -1,6 +1,7 @@
 """The Push-T study's training runs and evaluated settings, defined once for the runner, the benchmark
 and the figures. Overrides are policy-config fields; `policy_flags` turns them into lerobot CLI flags."""
 
+import json
 from pathlib import Path
 
 # training run -> (policy type, config overrides); "{pairs}" is the reflow pairs table drawn from a checkpoint
@@ -661,6 +662,15 @@ def builds_on(run: str) -> tuple[tuple[str, int | None], ...]:
 def warm_started(run: str) -> bool:
     """Whether `run` starts from its reflow teacher's weights."""
     return "{teacher}" in TRAININGS[run][1].values()
+
+
+BENCHMARK = "report/results/benchmark_cpu.json"  # scripts/benchmark_policies.py's step times and latencies
+
+
+def read_benchmark(repo: Path) -> dict:
+    """The checkout `repo`'s benchmark (`BENCHMARK`), or one without rows where it has none."""
+    path = repo / BENCHMARK
+    return json.loads(path.read_text()) if path.exists() else {"rows": []}
 
 
 def run_steps(run: str, budget: int, benchmark: dict) -> int:
